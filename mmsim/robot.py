@@ -1,0 +1,168 @@
+"""The XR4000 + Puma560 MuJoCo model: file locations, names resolved to ids once, and the geometry
+constants read from the compiled model.
+
+`Robot` is the physics wrapper of the three layers (robot, controller, runner): it exposes named
+quantities of an `MjData` (base pose, arm joints, site positions) and writes actuator commands, and it
+never steps the simulation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+from mmsim.errors import ModelError
+from mmsim.kinematics import ArmGeometry
+
+BASE_JOINTS = ("base_x", "base_y", "base_yaw")
+ARM_JOINTS = ("j1", "j2", "j3", "j4", "j5", "j6")
+JOINTS = BASE_JOINTS + ARM_JOINTS
+SITES = ("shoulder", "wrist_center", "gripper")
+HOME_KEYFRAME = "home"
+# The arm bodies: link{i+1} sits in link{i} at Tz(d_i) Tx(a_i) Rx(alpha_i) (standard DH).
+ARM_BODIES = ("link1", "link2", "link3", "link4", "link5", "link6")
+DH_ALPHA_RAD = (math.pi / 2, 0.0, -math.pi / 2, math.pi / 2, -math.pi / 2)
+
+
+def model_dir() -> Path:
+    """The folder holding xr4000_puma560.xml and scene.xml (installed package data or the repository)."""
+    try:
+        folder = Path(str(resources.files("mmsim.data.models"))) / "xr4000_puma560"
+        if (folder / "scene.xml").is_file():
+            return folder
+    except ModuleNotFoundError:
+        pass
+    return Path(__file__).resolve().parent.parent / "models" / "xr4000_puma560"
+
+
+def scene_path() -> Path:
+    return model_dir() / "scene.xml"
+
+
+def load_scene(edit: Callable[[mujoco.MjSpec], None] | None = None) -> mujoco.MjModel:
+    """Compile scene.xml, after `edit` (for example adding a scenario's obstacles) has changed its spec."""
+    spec = mujoco.MjSpec.from_file(str(scene_path()))
+    if edit is not None:
+        edit(spec)
+    return spec.compile()
+
+
+def _id(model: mujoco.MjModel, obj: mujoco.mjtObj, name: str, kind: str) -> int:
+    i = mujoco.mj_name2id(model, obj, name)
+    if i < 0:
+        count = {
+            mujoco.mjtObj.mjOBJ_JOINT: model.njnt,
+            mujoco.mjtObj.mjOBJ_SITE: model.nsite,
+            mujoco.mjtObj.mjOBJ_ACTUATOR: model.nu,
+            mujoco.mjtObj.mjOBJ_BODY: model.nbody,
+            mujoco.mjtObj.mjOBJ_KEY: model.nkey,
+            mujoco.mjtObj.mjOBJ_SENSOR: model.nsensor,
+        }[obj]
+        names = [mujoco.mj_id2name(model, obj, k) for k in range(count)]
+        raise ModelError(f"the model has no {kind} {name!r}; it has {names}")
+    return i
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Robot:
+    """Ids and constants of the model, resolved once. Index arrays are in JOINTS order."""
+
+    model: mujoco.MjModel
+    geometry: ArmGeometry
+    qpos_adr: np.ndarray  # (9,) qpos addresses of base_x, base_y, base_yaw, j1..j6
+    dof_adr: np.ndarray  # (9,) dof addresses, same order
+    actuator_id: np.ndarray  # (9,) actuator ids, same order
+    ctrl_min: np.ndarray  # (9,) actuator control range [m/s or rad/s]
+    ctrl_max: np.ndarray  # (9,)
+    site_shoulder: int
+    site_wrist: int
+    site_gripper: int
+    sensor_wrist_adr: int  # sensordata address of wrist_from_shoulder (3 values)
+    base_body: int
+    home_key: int
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel) -> "Robot":
+        J = mujoco.mjtObj.mjOBJ_JOINT
+        joints = [_id(model, J, n, "joint") for n in JOINTS]
+        actuators = [_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n, "actuator") for n in JOINTS]
+        for name, jid, aid in zip(JOINTS, joints, actuators):
+            if model.actuator_trnid[aid, 0] != jid:
+                raise ModelError(f"actuator {name!r} does not drive joint {name!r}")
+        sensor = _id(model, mujoco.mjtObj.mjOBJ_SENSOR, "wrist_from_shoulder", "sensor")
+        geometry = _arm_geometry(model, joints)
+        return cls(
+            model=model,
+            geometry=geometry,
+            qpos_adr=np.array([model.jnt_qposadr[j] for j in joints]),
+            dof_adr=np.array([model.jnt_dofadr[j] for j in joints]),
+            actuator_id=np.array(actuators),
+            ctrl_min=model.actuator_ctrlrange[actuators, 0].copy(),
+            ctrl_max=model.actuator_ctrlrange[actuators, 1].copy(),
+            site_shoulder=_id(model, mujoco.mjtObj.mjOBJ_SITE, "shoulder", "site"),
+            site_wrist=_id(model, mujoco.mjtObj.mjOBJ_SITE, "wrist_center", "site"),
+            site_gripper=_id(model, mujoco.mjtObj.mjOBJ_SITE, "gripper", "site"),
+            sensor_wrist_adr=int(model.sensor_adr[sensor]),
+            base_body=_id(model, mujoco.mjtObj.mjOBJ_BODY, "base", "body"),
+            home_key=_id(model, mujoco.mjtObj.mjOBJ_KEY, HOME_KEYFRAME, "keyframe"),
+        )
+
+    # Named views of an MjData. These return copies (small arrays) or write in place.
+    def base_pose(self, data: mujoco.MjData) -> np.ndarray:
+        """(x_B [m], y_B [m], theta_B [rad]) of the simulated base."""
+        return data.qpos[self.qpos_adr[:3]]
+
+    def arm_q(self, data: mujoco.MjData) -> np.ndarray:
+        """The six arm joint angles [rad]."""
+        return data.qpos[self.qpos_adr[3:]]
+
+    def set_state(self, data: mujoco.MjData, base_pose: np.ndarray, arm_q: np.ndarray) -> None:
+        """Put the robot at a base pose and arm angles, at rest, and update kinematics."""
+        data.qpos[self.qpos_adr[:3]] = base_pose
+        data.qpos[self.qpos_adr[3:]] = arm_q
+        data.qvel[:] = 0.0
+        mujoco.mj_kinematics(self.model, data)
+        mujoco.mj_comPos(self.model, data)
+
+    def shoulder_wrist_distance(self, data: mujoco.MjData) -> float:
+        """|wrist_center - shoulder| [m] from the sites of the last kinematics pass."""
+        d = data.site_xpos[self.site_wrist] - data.site_xpos[self.site_shoulder]
+        return float(math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]))
+
+
+def _arm_geometry(model: mujoco.MjModel, joint_ids: list[int]) -> ArmGeometry:
+    """Read a2, a3, d3, d4 and the shoulder height from the body offsets; check the DH structure."""
+    B = mujoco.mjtObj.mjOBJ_BODY
+    bodies = [_id(model, B, n, "body") for n in ARM_BODIES]
+    pos = [model.body_pos[b] for b in bodies]
+    for i, (child, alpha) in enumerate(zip(bodies[1:], DH_ALPHA_RAD)):
+        want = np.array([math.cos(alpha / 2), math.sin(alpha / 2), 0.0, 0.0])
+        if not np.allclose(model.body_quat[child], want, atol=1e-7):
+            raise ModelError(f"body {ARM_BODIES[i + 1]!r} is not rotated by the DH alpha {alpha:.4f} rad about x")
+        if abs(pos[i + 1][1]) > 1e-12:
+            raise ModelError(f"body {ARM_BODIES[i + 1]!r} has a y offset; standard DH allows none")
+    for b in bodies:
+        jnt = model.body_jntadr[b]
+        if model.body_jntnum[b] != 1 or not np.allclose(model.jnt_axis[jnt], (0, 0, 1)):
+            raise ModelError(f"body {mujoco.mj_id2name(model, B, b)!r} must have one hinge about its z axis")
+    link1 = model.body_pos[bodies[0]]
+    if abs(link1[0]) > 1e-12 or abs(link1[1]) > 1e-12:
+        raise ModelError("the arm must be mounted at the base centre")
+    if pos[1][0] != 0.0 or pos[2][2] != 0.0 or pos[4][0] != 0.0 or pos[5].any():
+        raise ModelError("the arm's body offsets do not match the Puma560's DH structure (a1 = d2 = a4 = 0 ...)")
+    arm = joint_ids[3:]
+    return ArmGeometry(
+        a2=float(pos[2][0]),
+        a3=float(pos[3][0]),
+        d3=float(pos[3][2]),
+        d4=float(pos[4][2]),
+        shoulder_height_m=float(link1[2] + pos[1][2]),
+        q_min=tuple(float(model.jnt_range[j, 0]) for j in arm),
+        q_max=tuple(float(model.jnt_range[j, 1]) for j in arm),
+    )
