@@ -84,7 +84,8 @@ def _init(obj: object, **values: object) -> None:
         object.__setattr__(obj, name, value)
 
 
-# --- hot-loop writers: scalar math only, element-wise stores into out (3, 3) ----------------------
+# --- hot-loop writers: scalar math, element-wise stores into out (3, 3) ---------------------------
+# (no min()/max() in the hot loop: they build an argument tuple on every call)
 
 
 def _clamp(s: float, s_end: float) -> float:
@@ -389,7 +390,7 @@ class Spline(Path):
 
     def eval_into(self, s: float, out: np.ndarray) -> None:
         u = _clamp(s, self.knots[-1])
-        i = min(bisect.bisect_right(self.knots, u) - 1, len(self._coefs) - 1)
+        i = bisect.bisect_right(self.knots, u, 1, len(self._coefs)) - 1  # segment, in [0, n - 2]
         t = u - self.knots[i]
         cx, cy, cz = self._coefs[i]
         _write_cubic(out, 0, cx, t)
@@ -477,7 +478,7 @@ class Polyline(Path):
 
     def eval_into(self, s: float, out: np.ndarray) -> None:
         u = _clamp(s, self.joints[-1])
-        i = min(bisect.bisect_right(self.joints, u) - 1, len(self._pieces) - 1)
+        i = bisect.bisect_right(self.joints, u, 1, len(self._pieces)) - 1  # piece index
         t = u - self.joints[i]
         kind, a, b, c, d, e, z0, grade, bend = self._pieces[i]
         if kind == 0:

@@ -1,7 +1,6 @@
 """Tests for mmsim.paths: exact derivatives against finite differences, continuity, validation."""
 
 import math
-import os
 import tracemalloc
 from dataclasses import FrozenInstanceError
 
@@ -12,16 +11,15 @@ from hypothesis import strategies as st
 
 from mmsim.paths import Arc, FigureEight, Line, Path, Polyline, Sine, Spline, _solve_tridiagonal
 
-SEED = int(os.environ.get("MMSIM_TEST_SEED", "0"))
-
 FD_STEP = 1e-6  # central-difference step in s
 TOL_D1 = 1e-6  # first derivative vs FD of the position
 TOL_D2 = 1e-5  # second derivative vs FD of the first derivative
 JOINT_OFFSET = 1e-4  # test points this far either side of joints/knots, so FD never straddles one
 CONT_STEP = 1e-9  # half-gap across a joint in the continuity tests
-TOL_CONT = 1e-7  # allowed jump across a joint (derivatives change by ~ curvature * 2 CONT_STEP)
+TOL_CONT = 1e-8  # allowed jump across a joint, on top of the next row's change over the gap
+TOL_C2 = 1e-6  # allowed jump of the second derivative at a spline knot
 TOL_UNIT = 1e-12  # |horizontal derivative| == 1 for arc-length parameterisations
-ALLOC_BUDGET_BYTES = 256  # over 1000 eval_into calls; one temporary (3, 3) ndarray costs ~430
+ALLOC_BUDGET_BYTES = 40  # peak above the bare loop's; the smallest temporary (a view) costs 48
 HYPOTHESIS = settings(max_examples=50, deadline=None)
 
 PATHS: dict[str, Path] = {
@@ -68,8 +66,15 @@ def _assert_matches_finite_differences(path: Path, s: float) -> None:
 
 
 def _assert_continuous_at(path: Path, s: float, rows: int) -> None:
+    """Rows 0..rows-1 of evaluate() agree across s, up to what the next row moves them by."""
     before, after = path.evaluate(s - CONT_STEP), path.evaluate(s + CONT_STEP)
-    np.testing.assert_allclose(before[:rows], after[:rows], atol=TOL_CONT, err_msg=f"jump at s={s}")
+    for k in range(rows):
+        if k < 2:
+            slope = np.max(np.abs(np.concatenate([before[k + 1], after[k + 1]])))
+            tol = TOL_CONT + 4.0 * CONT_STEP * slope
+        else:
+            tol = TOL_C2
+        np.testing.assert_allclose(before[k], after[k], atol=tol, err_msg=f"row {k} jumps at s={s}")
 
 
 @pytest.mark.parametrize("path", PATHS.values(), ids=PATHS.keys())
@@ -95,26 +100,37 @@ def test_eval_into_clamps_s(path):
         np.testing.assert_array_equal(path.evaluate(s), start)
     for s in (path.s_end + 1.0, math.inf):
         np.testing.assert_array_equal(path.evaluate(s), end)
-    assert not np.array_equal(start[0], path.evaluate(0.5 * path.s_end)[0])
+    assert not np.array_equal(start[0], path.evaluate(0.3 * path.s_end)[0])
+
+
+def _traced_bytes(fn, s_values: list[float], out: np.ndarray) -> tuple[int, int]:
+    """(retained, peak) bytes traced over fn(s, out) for each s, after a warm-up pass."""
+    for s in s_values:
+        fn(s, out)
+    tracemalloc.start()
+    try:
+        base, _ = tracemalloc.get_traced_memory()
+        tracemalloc.reset_peak()
+        for s in s_values:
+            fn(s, out)
+        current, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    return current - base, peak - base
+
+
+def _no_op(s: float, out: np.ndarray) -> None:
+    pass
 
 
 @pytest.mark.parametrize("path", PATHS.values(), ids=PATHS.keys())
 def test_eval_into_does_not_allocate(path):
     out = np.empty((3, 3))
     s_values = [float(s) for s in np.linspace(-0.1, path.s_end + 0.1, 1000)]
-    for s in s_values:  # warm up caches before measuring
-        path.eval_into(s, out)
-    tracemalloc.start()
-    try:
-        base, _ = tracemalloc.get_traced_memory()
-        tracemalloc.reset_peak()
-        for s in s_values:
-            path.eval_into(s, out)
-        current, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
-    assert current - base < ALLOC_BUDGET_BYTES
-    assert peak - base < ALLOC_BUDGET_BYTES
+    retained, peak = _traced_bytes(path.eval_into, s_values, out)
+    _, loop_peak = _traced_bytes(_no_op, s_values, out)  # what the measuring loop itself costs
+    assert retained <= loop_peak  # nothing kept between calls
+    assert peak - loop_peak < ALLOC_BUDGET_BYTES  # no temporaries, not even an array view
 
 
 @pytest.mark.parametrize("path", PATHS.values(), ids=PATHS.keys())
@@ -125,7 +141,7 @@ def test_horizontal_speed_is_positive(path):
             assert abs(math.hypot(*path.first_derivative(s)[:2]) - 1.0) < TOL_UNIT
 
 
-@pytest.mark.parametrize("half_width, half_height", [(2.0, 1.0), (1.0, 1.0), (0.5, 3.0), (5.0, 1.0)])
+@pytest.mark.parametrize("half_width, half_height", [(2, 1), (1, 1), (0.5, 3), (5, 1)])
 def test_figure_eight_min_speed_matches_closed_form(half_width, half_height):
     # speed^2 = a^2 w + b^2 (2w - 1)^2 with w = cos^2 t in [0, 1]; minimum at w = 1/2 - a^2/(8 b^2).
     a, b = half_width, half_height
@@ -180,8 +196,11 @@ def test_simple_geometry():
     radii = np.hypot(*(helix.sample(50)[:, :2] - helix.center).T)
     np.testing.assert_allclose(radii, helix.radius, rtol=1e-12)
     assert helix.z_range() == pytest.approx((0.5, 1.1), abs=1e-12)
-    assert helix.first_derivative(0.0)[:2] @ (np.cos(-1.0), np.sin(-1.0)) == pytest.approx(0.0)
-    sine = PATHS["sine"]  # at a quarter wavelength the offset is +amplitude, to the left of the axis
+    # Negative sweep runs clockwise, positive counter-clockwise.
+    np.testing.assert_allclose(helix.first_derivative(0.0)[:2], (math.sin(-1.0), -math.cos(-1.0)))
+    arc = PATHS["arc_ccw"]
+    np.testing.assert_allclose(arc.first_derivative(0.0)[:2], (-math.sin(0.3), math.cos(0.3)))
+    sine = PATHS["sine"]  # a quarter wavelength in, the offset is +amplitude, left of the axis
     axis_point = np.array([math.cos(0.4), math.sin(0.4)]) * 1.5 / 4
     offset = sine.position(1.5 / 4)[:2] - axis_point
     np.testing.assert_allclose(offset, 0.3 * np.array([-math.sin(0.4), math.cos(0.4)]), atol=1e-12)
@@ -203,8 +222,7 @@ def test_sample_and_inputs_are_stored_as_tuples_of_floats():
         line.start = (0.0, 0.0, 0.0)
 
 
-def test_solve_tridiagonal_matches_dense_solve():
-    rng = np.random.default_rng(SEED)
+def test_solve_tridiagonal_matches_dense_solve(rng):  # rng: conftest, seeded by MMSIM_TEST_SEED
     m = 7
     sub, sup = rng.uniform(0.1, 1.0, m), rng.uniform(0.1, 1.0, m)
     diag = 2.0 * (sub + sup) + rng.uniform(0.0, 1.0, m)
@@ -296,6 +314,8 @@ def test_random_spline_interpolates_and_matches_finite_differences(waypoints, fr
     path = Spline(waypoints)
     for knot, waypoint in zip(path.knots, waypoints):
         np.testing.assert_allclose(path.position(knot), waypoint, atol=1e-9)
+    for knot in path.knots[1:-1]:
+        _assert_continuous_at(path, knot, rows=3)
     _assert_matches_finite_differences(path, fraction * path.s_end)
 
 
