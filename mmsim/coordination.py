@@ -1,0 +1,58 @@
+"""Motion coordination of the two virtual vehicles (paper Sec. 3.3), with NOTES section 3's corrections.
+
+All angles [rad], distances [m], in the world's horizontal plane. Scalar functions on floats: they are
+called every control tick.
+
+    rho_r   = |r_Bd - r_Ad|                      projected distance between the reference points
+    Delta_r = atan2(y_Bd - y_Ad, x_Bd - x_Ad)    direction from the gripper reference to the base's
+    theta_Br = atan2(q_B', p_B'),  theta_Ar = atan2(q_A', p_A')   (printed with p', q' swapped: corrected)
+    rho_r_dot = |r_B'| cos(Delta_r - theta_Br) s_B_dot - |r_A'| cos(Delta_r - theta_Ar) s_A_dot
+    S_BA = 1 - sgn{cos(Delta_r - theta_Br)} exp(-mu_B sgn(R_max - rho_r))
+    S_AB = 1 - sgn{cos(Delta_r - theta_Ar)} exp(mu_A (R_min - rho_r))   (printed with +: corrected)
+
+Choices made on purpose:
+- sgn(0) = 0: when cos(Delta_r - theta) = 0 the reference's motion does not change rho_r to first order,
+  so coordination has nothing to act on and the term is 1 (nominal speed).
+- The inner sgn(R_max - rho_r) of S_BA jumps at R_max, which makes S_BA chatter between 1 +- e^-mu_B and
+  1 +- e^mu_B. With width w > 0 it is replaced by clip((R_max - rho_r) / w, -1, 1), continuous and equal
+  to the printed sign outside R_max +- w. w = 0 keeps the printed jump.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def sgn(x: float) -> float:
+    """Sign with sgn(0) = 0."""
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+def soft_sign(x: float, width: float) -> float:
+    """clip(x / width, -1, 1); the exact sign when width == 0."""
+    if width <= 0.0:
+        return sgn(x)
+    return max(-1.0, min(1.0, x / width))
+
+
+def S_BA(cos_base: float, rho_r: float, R_max: float, mu_B: float, width: float) -> float:
+    """Base coordination term; cos_base = cos(Delta_r - theta_Br). Makes rho_r_dot <= 0 beyond R_max."""
+    return 1.0 - sgn(cos_base) * math.exp(-mu_B * soft_sign(R_max - rho_r, width))
+
+
+def S_AB(cos_arm: float, rho_r: float, R_min: float, mu_A: float) -> float:
+    """Gripper coordination term (corrected sign); cos_arm = cos(Delta_r - theta_Ar).
+
+    Makes rho_r_dot >= 0 inside R_min: the arm's contribution is -|r_A'| cos_arm s_A_dot.
+    """
+    return 1.0 - sgn(cos_arm) * math.exp(mu_A * (R_min - rho_r))
+
+
+def rho_r_rate_terms(
+    speed_B: float, cos_base: float, s_B_dot: float, speed_A: float, cos_arm: float, s_A_dot: float
+) -> tuple[float, float]:
+    """The base's and the gripper reference's contributions to rho_r_dot [m/s] (they add up to it).
+
+    speed_B = |r_B'(s_B)|, speed_A = sqrt(p_A'^2 + q_A'^2).
+    """
+    return speed_B * cos_base * s_B_dot, -speed_A * cos_arm * s_A_dot

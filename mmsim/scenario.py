@@ -1,0 +1,167 @@
+"""Scenario: everything one run needs, as frozen dataclasses. Loading and validating TOML files is
+`mmsim.scenario_file`; this module holds the types, their defaults and their units.
+
+Units: metres, seconds, radians in these types (scenario files give angles in degrees, keys `*_deg`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from mmsim.paths import Path
+
+
+@dataclasses.dataclass(frozen=True)
+class Rates:
+    """Physics step and control period [s]; ctrl_dt is a whole multiple of sim_dt."""
+
+    sim_dt: float = 0.001
+    ctrl_dt: float = 0.01
+    log_dt: float = 0.02  # recording period [s], independent of the control rate
+
+    @property
+    def steps_per_tick(self) -> int:
+        return int(round(self.ctrl_dt / self.sim_dt))
+
+
+@dataclasses.dataclass(frozen=True)
+class Gains:
+    """The paper's gains by their paper names (Algorithms 3.1, 3.2, Sec. 3.3).
+
+    v_A0, v_B0 [m/s]: desired speeds of the gripper and base references. alpha_A, alpha_B [1/m]: the
+    exponential error feedback of eqs. (7), (9). gamma [1/s]: base speed gain. k_B [1/s]: heading gain.
+    k_A [1/s]: arm gain. mu_A, mu_B: coordination exponents (mu_A in [1/m]). R_min, R_max [m]: the
+    projected band the two reference points are kept in. c_A, c_B: None means the paper's calibration
+    c_B = exp(alpha_B v_B0 / gamma) (Sec. 4.1) and its arm analogue c_A = exp(alpha_A v_A0 / k_A).
+    coordination_width [m]: sgn(R_max - rho_r) in S_BA is replaced by clip((R_max - rho_r) / w, -1, 1)
+    so S_BA does not jump at R_max (0 keeps the printed jump).
+    """
+
+    v_A0: float = 0.15
+    v_B0: float = 0.15
+    alpha_A: float = 2.0
+    alpha_B: float = 2.0
+    gamma: float = 2.0
+    k_A: float = 4.0
+    k_B: float = 2.0
+    mu_A: float = 20.0
+    mu_B: float = 2.0
+    R_min: float = 0.45
+    R_max: float = 0.62
+    c_A: float | None = None
+    c_B: float | None = None
+    coordination_width: float = 0.02
+
+    @property
+    def c_A_value(self) -> float:
+        return self.c_A if self.c_A is not None else math.exp(self.alpha_A * self.v_A0 / self.k_A)
+
+    @property
+    def c_B_value(self) -> float:
+        return self.c_B if self.c_B is not None else math.exp(self.alpha_B * self.v_B0 / self.gamma)
+
+
+@dataclasses.dataclass(frozen=True)
+class Workspace:
+    """The bounds the actual shoulder-wrist distance is checked against [m], inside the arm's shell.
+
+    shoulder_margin: the wrist is kept this far outside the singular cylinder of radius d3 around axis 1.
+    """
+
+    P_min: float = 0.42
+    P_max: float = 0.84
+    shoulder_margin: float = 0.05
+
+
+@dataclasses.dataclass(frozen=True)
+class Start:
+    """Initial state: base pose (x [m], y [m], yaw [rad]), the six arm angles [rad], the base reference
+    point (x, y) [m] (None: at the base), and the gripper reference's path parameter s_A."""
+
+    base_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    arm_q: tuple[float, ...] | None = None  # None: the model's `home` keyframe
+    base_reference: tuple[float, float] | None = None
+    s_A: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Guard:
+    """Parameters of the guarded controller (NOTES section 4)."""
+
+    kappa: float = 5.0  # barrier rate [1/s]: h_dot >= -kappa h
+    margin: float = 0.01  # [m] the filter keeps the wrist this far inside the checked bounds
+    R_d: float | None = None  # separation the base reference regulates to [m]; None: (R_min + R_max) / 2
+    phi_width: float = 0.1  # w of phi = clip((rho_r - R_d) / w, -phi_max, phi_max) [m]
+    phi_max: float = 1.5
+    joint_limit_margin: float = 0.1  # [rad] the arm slows within this of a joint limit
+
+
+@dataclasses.dataclass(frozen=True)
+class BaseHold:
+    """A safety behaviour sets the base command to zero in [start, end) [s]."""
+
+    start: float
+    end: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Push:
+    """An external force [N] on a body (`base` or `link1`..`link6`), world frame, in [start, end) [s]."""
+
+    start: float
+    end: float
+    body: str
+    force: tuple[float, float, float]
+
+
+@dataclasses.dataclass(frozen=True)
+class OdometryNoise:
+    """Gaussian noise (std) and a constant bias on the measured base pose in [start, end) [s]."""
+
+    start: float
+    end: float
+    sigma_xy: float = 0.0  # [m]
+    sigma_yaw: float = 0.0  # [rad]
+    bias: tuple[float, float, float] = (0.0, 0.0, 0.0)  # (x [m], y [m], yaw [rad])
+
+
+@dataclasses.dataclass(frozen=True)
+class ActuatorWeakness:
+    """A joint (`base` for the three planar joints, or `j1`..`j6`) delivers a fraction of its command."""
+
+    start: float
+    end: float
+    joint: str
+    fraction: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Obstacle:
+    """A fixed box in the world: centre and half sizes [m], yaw [rad]. It stops the base by contact."""
+
+    name: str
+    pos: tuple[float, float, float]
+    size: tuple[float, float, float]
+    yaw: float = 0.0
+
+
+Disturbance = BaseHold | Push | OdometryNoise | ActuatorWeakness
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    name: str
+    source: str  # the file it came from ("" when built in code)
+    path: Path
+    duration: float = 60.0  # [s]; the run stops earlier once the path is completed
+    seed: int = 0
+    description: str = ""
+    start: Start = Start()
+    gains: Gains = Gains()
+    workspace: Workspace = Workspace()
+    rates: Rates = Rates()
+    guard: Guard = Guard()
+    disturbances: tuple[Disturbance, ...] = ()
+    obstacles: tuple[Obstacle, ...] = ()
+    completion_tolerance: float = 0.03  # [m] the wrist must come this close to the path's end
