@@ -11,6 +11,8 @@ Each acts in its window [start, end) of simulated time [s].
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -41,8 +43,15 @@ def add_obstacles(spec: mujoco.MjSpec, obstacles: tuple[Obstacle, ...]) -> None:
 class DisturbanceSchedule:
     """Applies a scenario's disturbances. Body and actuator names are resolved once, here."""
 
-    def __init__(self, disturbances: tuple[Disturbance, ...], robot: Robot, rng: np.random.Generator):
+    def __init__(
+        self,
+        disturbances: tuple[Disturbance, ...],
+        robot: Robot,
+        rng: np.random.Generator,
+        obstacles: tuple[Obstacle, ...] = (),
+    ):
         self.rng = rng
+        self.robot_model = robot.model
         self.holds = [(d.start, d.end) for d in disturbances if isinstance(d, BaseHold)]
         self.noise = [d for d in disturbances if isinstance(d, OdometryNoise)]
         self.pushes = []
@@ -56,6 +65,13 @@ class DisturbanceSchedule:
                 idx = [0, 1, 2] if d.joint == "base" else [3 + ARM_JOINTS.index(d.joint)]
                 self.weak.append((d.start, d.end, idx, d.fraction))
         self._pushing = [False] * len(self.pushes)
+        model = robot.model
+        self.obstacles = []
+        for ob in obstacles:
+            if ob.start > 0.0 or ob.end < math.inf:
+                gid = model.geom(ob.name).id
+                self.obstacles.append((ob.start, ob.end, gid, model.geom_rgba[gid].copy()))
+        self._present = [True] * len(self.obstacles)
 
     def active(self, t: float) -> list[str]:
         """Names of the disturbances active at time t (for the recording and the summary)."""
@@ -63,6 +79,7 @@ class DisturbanceSchedule:
         out += ["odometry_noise" for d in self.noise if d.start <= t < d.end]
         out += ["push" for a, b, _, _ in self.pushes if a <= t < b]
         out += ["actuator_weakness" for a, b, _, _ in self.weak if a <= t < b]
+        out += ["obstacle" for a, b, _, _ in self.obstacles if a <= t < b]
         return out
 
     def measure(self, t: float, base_pose: np.ndarray) -> None:
@@ -82,6 +99,14 @@ class DisturbanceSchedule:
             if a <= t < b:
                 for i in idx:
                     ctrl[i] *= fraction
+        for k, (a, b, gid, rgba) in enumerate(self.obstacles):
+            on = a <= t < b
+            if on != self._present[k]:
+                model = self.robot_model
+                model.geom_contype[gid] = OBSTACLE_CONTYPE if on else 0
+                model.geom_conaffinity[gid] = OBSTACLE_CONAFFINITY if on else 0
+                model.geom_rgba[gid] = rgba if on else (0.0, 0.0, 0.0, 0.0)
+                self._present[k] = on
         for k, (a, b, body, force) in enumerate(self.pushes):
             on = a <= t < b
             if on != self._pushing[k]:

@@ -72,7 +72,9 @@ class Runner:
         self.data = mujoco.MjData(self.model)
         self.controller = build_controller(controller, self.robot, scenario)
         self.controller_kind = controller
-        self.disturbances = DisturbanceSchedule(scenario.disturbances, self.robot, np.random.default_rng(self.seed))
+        self.disturbances = DisturbanceSchedule(
+            scenario.disturbances, self.robot, np.random.default_rng(self.seed), scenario.obstacles
+        )
         self.shell = kin.dextrous_shell(self.robot.geometry)
         self.mink = None
         if ik != "analytic":

@@ -138,15 +138,39 @@ class ActuatorWeakness:
 
 @dataclasses.dataclass(frozen=True)
 class Obstacle:
-    """A fixed box in the world: centre and half sizes [m], yaw [rad]. It stops the base by contact."""
+    """A fixed box in the world: centre and half sizes [m], yaw [rad]. It stops the base by contact.
+
+    It is there in [start, end) [s] (always, by default): a cart that is pushed in front of the robot and
+    taken away again. Outside its window it neither collides nor shows.
+    """
 
     name: str
     pos: tuple[float, float, float]
     size: tuple[float, float, float]
     yaw: float = 0.0
+    start: float = 0.0
+    end: float = math.inf
 
 
 Disturbance = BaseHold | Push | OdometryNoise | ActuatorWeakness
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """The ranges `mmsim sweep` draws each trial from (uniformly), around the scenario's own values.
+
+    base_offset_xy [m]: the base's start x and y each moved by U(-a, a). base_offset_yaw [rad]: its yaw.
+    disturbance_shift [s]: every disturbance and obstacle window moved by U(-a, a) (kept at t >= 0).
+    disturbance_duration_scale, disturbance_magnitude_scale: (lo, hi) factors on each window's length and
+    on push forces, noise sigmas and biases, and the missing fraction of a weakness.
+    Every trial also draws its own seed for the odometry noise.
+    """
+
+    base_offset_xy: float = 0.0
+    base_offset_yaw: float = 0.0
+    disturbance_shift: float = 0.0
+    disturbance_duration_scale: tuple[float, float] = (1.0, 1.0)
+    disturbance_magnitude_scale: tuple[float, float] = (1.0, 1.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -165,3 +189,4 @@ class Scenario:
     disturbances: tuple[Disturbance, ...] = ()
     obstacles: tuple[Obstacle, ...] = ()
     completion_tolerance: float = 0.03  # [m] the wrist must come this close to the path's end
+    sweep: Sweep = Sweep()
