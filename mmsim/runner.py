@@ -128,6 +128,10 @@ class Runner:
         wall0 = time.perf_counter()
         if self.recorder is not None:
             self.recorder.begin(self)
+        # MuJoCo's warnings go into the fault message instead of straight to stderr.
+        self._mujoco_warnings: list[str] = []
+        previous_handler = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(lambda msg: self._mujoco_warnings.append(" ".join(str(msg).split())))
         try:
             for tick in range(n_ticks):
                 t = d.time
@@ -166,7 +170,7 @@ class Runner:
                     dx, dy = site_w[0] - site_s[0], site_w[1] - site_s[1]
                     horiz_step[step] = math.sqrt(dx * dx + dy * dy)
                     step += 1
-                self._check_divergence(d)
+                self._check_divergence(d, t)
 
                 if math.isnan(completed_at) and self._completed(site_w):
                     completed_at = d.time
@@ -181,6 +185,8 @@ class Runner:
             fault = err
         except KeyboardInterrupt:
             interrupted = True
+        finally:
+            mujoco.set_mju_user_warning(previous_handler)
         # The last state reached: its distance too.
         if fault is None:
             mujoco.mj_fwdPosition(m, d)
@@ -235,7 +241,8 @@ class Runner:
         dx, dy, dz = wrist[0] - end[0, 0], wrist[1] - end[0, 1], wrist[2] - end[0, 2]
         return math.sqrt(dx * dx + dy * dy + dz * dz) < self.scenario.completion_tolerance
 
-    def _check_divergence(self, d: mujoco.MjData) -> None:
+    def _check_divergence(self, d: mujoco.MjData, t_tick: float) -> None:
+        """Raise SimulationFault if this control period diverged (MuJoCo then resets the state itself)."""
         w = d.warning
         if (
             w[mujoco.mjtWarning.mjWARN_BADQACC].number
@@ -243,7 +250,8 @@ class Runner:
             or w[mujoco.mjtWarning.mjWARN_BADQVEL].number
             or not math.isfinite(d.qpos[0] + d.qpos[1] + d.qpos[2] + d.qvel.sum())
         ):
-            raise SimulationFault(d.time, "MuJoCo reported an unstable or non-finite state")
+            detail = self._mujoco_warnings[-1] if self._mujoco_warnings else "non-finite state"
+            raise SimulationFault(t_tick, f"MuJoCo: {detail}")
 
     def _mink_tick(self, tick, base_meas, arm_q, ctrl, ik_diff) -> None:
         v_B, omega_B = self.controller.telemetry[T["v_B"]], self.controller.telemetry[T["omega_B"]]

@@ -1,0 +1,141 @@
+"""The command line: exit statuses, one-line errors, the summary JSON, and what a person sees."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mmsim.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+LINE = ROOT / "scenarios" / "line.toml"
+# DESIGN.md's summary keys, dotted.
+SUMMARY_KEYS = (
+    "scenario", "controller", "ik", "seed", "sim_time_s", "wall_time_s", "physics_steps",
+    "workspace.violations", "workspace.min_margin_m", "workspace.P_min_m", "workspace.P_max_m",
+    "tracking.max_rho_A_m", "tracking.max_rho_B_m", "progress.fraction", "progress.completed",
+)
+
+
+def _get(d: dict, dotted: str):
+    for key in dotted.split("."):
+        d = d[key]
+    return d
+
+
+def test_run_writes_the_summary(tmp_path, capsys):
+    out = tmp_path / "summary.json"
+    assert main(["run", str(LINE), "--summary", str(out), "--seed", "3"]) == 0
+    summary = json.loads(out.read_text())
+    for key in SUMMARY_KEYS:
+        _get(summary, key)
+    assert summary["scenario"] == "line" and summary["controller"] == "guarded" and summary["ik"] == "analytic"
+    assert summary["seed"] == 3
+    assert summary["workspace"]["violations"] == 0 and summary["progress"]["completed"] is True
+    assert summary["physics_steps"] == pytest.approx(summary["sim_time_s"] / 0.001 + 1, abs=1)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".tmp-")]  # written atomically
+    printed = capsys.readouterr().out
+    assert "line [guarded, ik analytic]: completed" in printed
+    assert "real-time factor" in printed and "min margin" in printed and "max rho_A" in printed
+
+
+def test_duration_override_and_failed_task_exit_1(tmp_path):
+    out = tmp_path / "s.json"
+    assert main(["run", str(LINE), "--duration", "5", "--summary", str(out), "--quiet"]) == 1
+    summary = json.loads(out.read_text())
+    assert summary["sim_time_s"] == pytest.approx(5.0, abs=0.011)
+    assert not summary["progress"]["completed"] and 0.0 < summary["progress"]["fraction"] < 0.5
+
+
+def test_violation_exits_1(tmp_path):
+    scenario = ROOT / "scenarios" / "base_stuck.toml"
+    assert main(["run", str(scenario), "--controller", "paper", "--quiet", "--duration", "30"]) == 1
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    return p
+
+
+BAD_INPUTS = {
+    "syntax": ("[path\ntype = 'line'", ": invalid TOML"),
+    "unknown_key": ("[path]\ntype='line'\nstart=[0.55,-0.15,0.95]\nend=[3,0,0.95]\n[gains]\nk_a = 1.0", "gains.k_a"),
+    "negative_gain": ("[path]\ntype='line'\nstart=[0.55,-0.15,0.95]\nend=[3,0,0.95]\n[gains]\nk_A = -1.0", "gains.k_A"),
+    "nan": ("[path]\ntype='line'\nstart=[0.55,-0.15,0.95]\nend=[3,0,0.95]\n[gains]\ngamma = nan", "gains.gamma"),
+    "unreachable_height": ("[path]\ntype='line'\nstart=[0.55,-0.15,2.5]\nend=[3,0,2.5]", "path."),
+    "rates": ("[path]\ntype='line'\nstart=[0.55,-0.15,0.95]\nend=[3,0,0.95]\n[rates]\nctrl_dt=0.0025", "rates.ctrl_dt"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_INPUTS))
+def test_bad_scenario_exits_2_with_one_line(tmp_path, capsys, case):
+    text, field = BAD_INPUTS[case]
+    path = _write(tmp_path, text)
+    summary = tmp_path / "summary.json"
+    assert main(["run", str(path), "--summary", str(summary)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"mmsim: {path}")
+    assert field in err
+    assert not summary.exists()  # nothing half-written
+
+
+def test_missing_file_and_bad_usage_exit_2(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "nope.toml")]) == 2
+    assert "file not found" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        main(["run", str(LINE), "--controller", "magic"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "invalid choice" in err
+    assert main(["run", str(LINE), "--summary", str(tmp_path / "no" / "dir" / "s.json")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_simulation_fault_exits_3_with_the_time(tmp_path, capsys):
+    text = LINE.read_text() + "\n[[disturbances]]\ntype = 'push'\nstart = 1.0\nend = 1.5\nbody = 'link6'\nforce = [1e13, 0, 0]\n"
+    path = _write(tmp_path, text)
+    out = tmp_path / "s.json"
+    assert main(["run", str(path), "--summary", str(out), "--quiet"]) == 3
+    err = capsys.readouterr().err
+    assert "simulation fault at t = 1.0" in err
+    summary = json.loads(out.read_text())
+    assert summary["fault"]["sim_time_s"] == pytest.approx(1.0, abs=0.02)
+
+
+def test_check_runs_named_scenarios(capsys):
+    code = main(["check", str(LINE), str(ROOT / "scenarios" / "sharp_turn.toml"), "--duration", "40"])
+    lines = capsys.readouterr().out.splitlines()
+    assert code == 0 and len(lines) == 2 and all(ln.startswith("ok") for ln in lines)
+
+
+def test_help_explains_every_flag():
+    import argparse
+
+    from mmsim.cli import _build_parser
+
+    parser = _build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(sub.choices) == {"run", "check", "sweep"}
+    for name, p in sub.choices.items():
+        for action in p._actions:
+            if action.option_strings and action.dest != "help":
+                assert action.help and len(action.help) > 10, f"{name} {action.option_strings} has no help"
+        text = p.format_help()
+        for action in p._actions:
+            for opt in action.option_strings:
+                assert opt in text
+
+
+def test_no_progress_bar_in_a_log(tmp_path):
+    """Run as a subprocess with stderr to a pipe (not a terminal): no carriage-return progress bar."""
+    proc = subprocess.run([sys.executable, "-m", "mmsim", "run", str(LINE), "--duration", "3"],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 1  # the path is not completed in 3 s
+    assert "\r" not in proc.stderr and "#" not in proc.stderr
+    assert "line [guarded, ik analytic]" in proc.stdout
