@@ -83,7 +83,7 @@ class Robot:
     site_shoulder: int
     site_wrist: int
     site_gripper: int
-    sensor_wrist_adr: int  # sensordata address of wrist_from_shoulder (3 values)
+    sensor_wrist_adr: int  # sensordata address of wrist_from_shoulder: the wrist from the shoulder, base axes
     base_body: int
     home_key: int
 
@@ -97,6 +97,12 @@ class Robot:
                 raise ModelError(f"actuator {name!r} does not drive joint {name!r}")
         sensor = _id(model, mujoco.mjtObj.mjOBJ_SENSOR, "wrist_from_shoulder", "sensor")
         geometry = _arm_geometry(model, joints)
+        base = _id(model, mujoco.mjtObj.mjOBJ_BODY, "base", "body")
+        ref = _id(model, mujoco.mjtObj.mjOBJ_SITE, "shoulder_base", "site")
+        if model.site_bodyid[ref] != base or not np.allclose(
+            model.site_pos[ref], (0.0, 0.0, geometry.shoulder_height_m), atol=1e-12
+        ):
+            raise ModelError("site 'shoulder_base' must be on the base at the shoulder point (0, 0, deck + d1)")
         return cls(
             model=model,
             geometry=geometry,
@@ -109,7 +115,7 @@ class Robot:
             site_wrist=_id(model, mujoco.mjtObj.mjOBJ_SITE, "wrist_center", "site"),
             site_gripper=_id(model, mujoco.mjtObj.mjOBJ_SITE, "gripper", "site"),
             sensor_wrist_adr=int(model.sensor_adr[sensor]),
-            base_body=_id(model, mujoco.mjtObj.mjOBJ_BODY, "base", "body"),
+            base_body=base,
             home_key=_id(model, mujoco.mjtObj.mjOBJ_KEY, HOME_KEYFRAME, "keyframe"),
         )
 

@@ -27,6 +27,9 @@ CONTROLLERS = ("guarded", "paper")
 IK_MODES = ("analytic", "mink", "both")
 # After the gripper reference reaches the path's end, the run goes on this long for the wrist to settle [s].
 SETTLE_AFTER_COMPLETION_S = 1.0
+_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+_BADQPOS = int(mujoco.mjtWarning.mjWARN_BADQPOS)
+_BADQVEL = int(mujoco.mjtWarning.mjWARN_BADQVEL)
 
 
 class Recorder(Protocol):
@@ -70,6 +73,7 @@ class Runner:
         self.model.opt.timestep = scenario.rates.sim_dt
         self.robot = Robot.from_model(self.model)
         self.data = mujoco.MjData(self.model)
+        self._warning_counts = self.data.warning.number
         self.controller = build_controller(controller, self.robot, scenario)
         self.controller_kind = controller
         self.disturbances = DisturbanceSchedule(
@@ -100,8 +104,7 @@ class Runner:
 
         # Preallocated records: per physics step and per control tick.
         n_steps = n_ticks * n_sub
-        P_step = np.full(n_steps + 1, np.nan)
-        horiz_step = np.full(n_steps + 1, np.nan)
+        rel_step = np.full((n_steps + 1, 3), np.nan)  # wrist from shoulder, base axes, every physics step
         t_tick = np.full(n_ticks, np.nan)
         telem = np.full((n_ticks, len(TELEMETRY_FIELDS)), np.nan)
         base_tick = np.full((n_ticks, 3), np.nan)
@@ -116,7 +119,7 @@ class Runner:
         lo, hi = rb.ctrl_min, rb.ctrl_max
         qadr_base, qadr_arm = rb.qpos_adr[:3], rb.qpos_adr[3:]
         wrist_rel = d.sensordata[rb.sensor_wrist_adr : rb.sensor_wrist_adr + 3]  # view, refreshed by mj_step
-        site_w, site_s = d.site_xpos[rb.site_wrist], d.site_xpos[rb.site_shoulder]
+        site_w = d.site_xpos[rb.site_wrist]
         tm = self.controller.telemetry
         next_log = 0.0
         log_dt = rates.log_dt
@@ -164,11 +167,7 @@ class Runner:
 
                 for _ in range(n_sub):
                     mujoco.mj_step(m, d)
-                    # sensordata and site_xpos hold the state this step started from.
-                    x, y, z = wrist_rel
-                    P_step[step] = math.sqrt(x * x + y * y + z * z)
-                    dx, dy = site_w[0] - site_s[0], site_w[1] - site_s[1]
-                    horiz_step[step] = math.sqrt(dx * dx + dy * dy)
+                    rel_step[step] = wrist_rel  # the sensor holds the state this step started from
                     step += 1
                 self._check_divergence(d, t)
 
@@ -190,11 +189,10 @@ class Runner:
         # The last state reached: its distance too.
         if fault is None:
             mujoco.mj_fwdPosition(m, d)
-            x, y, z = wrist_rel
-            P_step[step] = math.sqrt(x * x + y * y + z * z)
-            dx, dy = site_w[0] - site_s[0], site_w[1] - site_s[1]
-            horiz_step[step] = math.sqrt(dx * dx + dy * dy)
+            mujoco.mj_sensorPos(m, d)
+            rel_step[step] = wrist_rel
             step += 1
+        rel_step = rel_step[:step]
         wall = time.perf_counter() - wall0
         if self.recorder is not None:
             self.recorder.end(self)
@@ -213,8 +211,8 @@ class Runner:
             wrist=wrist_tick[:n],
             ctrl=ctrl_tick[:n],
             t_step=np.arange(step) * rates.sim_dt,
-            P_step=P_step[:step],
-            horizontal_step=horiz_step[:step],
+            P_step=np.linalg.norm(rel_step, axis=1),
+            horizontal_step=np.hypot(rel_step[:, 0], rel_step[:, 1]),
             P_min=P_lo,
             P_max=P_hi,
             shell_P_min=self.shell.P_min,
@@ -243,13 +241,8 @@ class Runner:
 
     def _check_divergence(self, d: mujoco.MjData, t_tick: float) -> None:
         """Raise SimulationFault if this control period diverged (MuJoCo then resets the state itself)."""
-        w = d.warning
-        if (
-            w[mujoco.mjtWarning.mjWARN_BADQACC].number
-            or w[mujoco.mjtWarning.mjWARN_BADQPOS].number
-            or w[mujoco.mjtWarning.mjWARN_BADQVEL].number
-            or not math.isfinite(d.qpos[0] + d.qpos[1] + d.qpos[2] + d.qvel.sum())
-        ):
+        w = self._warning_counts  # a view of d.warning's counters
+        if w[_BADQACC] or w[_BADQPOS] or w[_BADQVEL] or not math.isfinite(d.qpos[0] + d.qvel[0]):
             detail = self._mujoco_warnings[-1] if self._mujoco_warnings else "non-finite state"
             raise SimulationFault(t_tick, f"MuJoCo: {detail}")
 

@@ -36,7 +36,7 @@ def test_every_name_resolves(model, robot):
 def test_missing_name_lists_the_existing_ones():
     spec = mujoco.MjSpec.from_file(str(model_dir() / "scene.xml"))
     spec.site("gripper").name = "tool"
-    with pytest.raises(ModelError, match=r"no site 'gripper'; it has \['shoulder', 'wrist_center', 'tool'\]"):
+    with pytest.raises(ModelError, match=r"no site 'gripper'; it has \['shoulder_base', 'shoulder', 'wrist_center', 'tool'\]"):
         Robot.from_model(spec.compile())
 
 
@@ -203,3 +203,15 @@ def test_obstacle_stops_the_base(robot):
     # The base's edge (radius 0.35) rests against the wall's face at x = 0.9.
     assert robot.base_pose(data)[0] == pytest.approx(0.9 - 0.35, abs=0.01)
     assert abs(data.qvel[rb.dof_adr[0]]) < 1e-3
+
+
+def test_workspace_sensor_is_the_wrist_from_the_shoulder_in_base_axes(model, robot, rng):
+    data = mujoco.MjData(model)
+    for _ in range(50):
+        base = rng.uniform([-3, -3, -math.pi], [3, 3, math.pi])
+        robot.set_state(data, base, random_arm_q(rng, robot, 1)[0])
+        mujoco.mj_sensorPos(model, data)
+        rel = data.sensordata[robot.sensor_wrist_adr : robot.sensor_wrist_adr + 3]
+        world = data.site_xpos[robot.site_wrist] - data.site_xpos[robot.site_shoulder]
+        c, s = math.cos(base[2]), math.sin(base[2])
+        np.testing.assert_allclose(rel, [c * world[0] + s * world[1], -s * world[0] + c * world[1], world[2]], atol=1e-12)

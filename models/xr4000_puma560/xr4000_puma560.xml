@@ -52,6 +52,8 @@
       <geom name="base_bumper_visual" class="visual" type="cylinder" size="0.352 0.05" pos="0 0 0.06" material="xr_bumper"/>
       <geom name="base_deck_visual" class="visual" type="cylinder" size="0.34 0.01" pos="0 0 0.64" material="xr_bumper"/>
       <geom name="base_heading_visual" class="visual" type="box" size="0.04 0.10 0.012" pos="0.29 0 0.648" material="puma_tool"/>
+      <!-- The shoulder point (deck 0.65 + d1 0.6718) in the base's axes: the workspace sensor's frame. -->
+      <site name="shoulder_base" pos="0 0 1.3218"/>
 
       <!-- Puma560 mounting flange on the deck, DH frame 0. -->
       <body name="link1" pos="0 0 0.65" gravcomp="1">
@@ -126,8 +128,9 @@
   </actuator>
 
   <sensor>
-    <!-- The workspace is checked on this: wrist centre in the shoulder site's frame; its norm is the distance. -->
-    <framepos name="wrist_from_shoulder" objtype="site" objname="wrist_center" reftype="site" refname="shoulder"/>
+    <!-- The workspace is checked on this: the wrist centre from the shoulder, in the base's axes (z up).
+         Its norm is the shoulder-wrist distance, its x-y part the horizontal distance. -->
+    <framepos name="wrist_from_shoulder" objtype="site" objname="wrist_center" reftype="site" refname="shoulder_base"/>
   </sensor>
 
   <keyframe>
