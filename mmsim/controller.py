@@ -107,14 +107,8 @@ class PaperController:
 
         # Measured wrist centre, world frame, from the joint angles and the base pose estimate.
         q1, q2, q3 = float(arm_q[0]), float(arm_q[1]), float(arm_q[2])
-        c1, s1 = math.cos(q1), math.sin(q1)
-        c2, s2, c23, s23 = math.cos(q2), math.sin(q2), math.cos(q2 + q3), math.sin(q2 + q3)
-        rho = geom.a2 * c2 + geom.a3 * c23 - geom.d4 * s23
-        px, py = c1 * rho + geom.d3 * s1, s1 * rho - geom.d3 * c1
+        x_A, y_A, z_A = kin.wrist_world_xyz(geom, x_B, y_B, theta_B, q1, q2, q3)
         cb, sb = math.cos(theta_B), math.sin(theta_B)
-        x_A = x_B + cb * px - sb * py
-        y_A = y_B + sb * px + cb * py
-        z_A = geom.shoulder_height_m + geom.a2 * s2 + geom.a3 * s23 + geom.d4 * c23
 
         # Gripper reference and its path derivative.
         pe = self._path_eval
@@ -182,7 +176,7 @@ class PaperController:
         tm[21], tm[22], tm[23], tm[24] = self.theta_Bd, dtheta_B, v_B, omega_B
         tm[25:28] = ctrl_out[3:6]
         tm[28:31] = ctrl_out[6:9]
-        tm[31] = -geom.a2 * (geom.d4 * math.cos(q3) + geom.a3 * math.sin(q3)) * rho
+        tm[31] = kin.jacobian_determinant(geom, arm_q)
         tm[32], tm[33] = singular, limited
 
         self.s_A = min(self.path.s_end, max(0.0, self.s_A + s_A_dot * self.dt))

@@ -68,15 +68,18 @@ def wrist_in_shoulder(geom: ArmGeometry, q: np.ndarray) -> np.ndarray:
 
 def wrist_in_world(geom: ArmGeometry, base_pose: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Wrist centre in the world frame [m]; base_pose = (x_B, y_B, theta_B). Shape (3,)."""
-    p = wrist_in_shoulder(geom, q)
-    c, s = math.cos(base_pose[2]), math.sin(base_pose[2])
-    return np.array(
-        [
-            base_pose[0] + c * p[0] - s * p[1],
-            base_pose[1] + s * p[0] + c * p[1],
-            geom.shoulder_height_m + p[2],
-        ]
-    )
+    return np.array(wrist_world_xyz(geom, base_pose[0], base_pose[1], base_pose[2], q[0], q[1], q[2]))
+
+
+def wrist_world_xyz(
+    geom: ArmGeometry, x_B: float, y_B: float, theta_B: float, q1: float, q2: float, q3: float
+) -> tuple[float, float, float]:
+    """Wrist centre in the world frame [m] as three floats (the control loop's allocation-free form)."""
+    c1, s1 = math.cos(q1), math.sin(q1)
+    rho, z, _, _ = _planar_terms(geom, q2, q3)
+    px, py = c1 * rho + geom.d3 * s1, s1 * rho - geom.d3 * c1
+    c, s = math.cos(theta_B), math.sin(theta_B)
+    return x_B + c * px - s * py, y_B + s * px + c * py, geom.shoulder_height_m + z
 
 
 def shoulder_in_world(geom: ArmGeometry, base_pose: np.ndarray) -> np.ndarray:
