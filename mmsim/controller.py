@@ -80,6 +80,24 @@ class PaperController:
         self._r_A_dot = np.zeros(3)
         self._q_dot = np.zeros(3)
         self.singular_ticks = 0
+        self.mink = None
+        self.ik_mode = "analytic"
+        self._q_dot_mink = np.zeros(3)
+        self.ik_difference = np.full(3, np.nan)  # mink minus analytic q_dot(1:3) this tick [rad/s] ("both")
+
+    def use_mink(self, solver, mode: str) -> None:
+        """Solve eq. (4) with mink as well: mode "mink" controls with its answer, "both" only compares.
+
+        solver: an `mmsim.mink_ik.MinkArmIK` (its own kinematic copy of the model, not the simulation).
+        """
+        if mode not in ("mink", "both"):
+            raise ValueError(f"mode must be 'mink' or 'both', got {mode!r}")
+        self.mink, self.ik_mode = solver, mode
+
+    @property
+    def r_A_dot(self) -> np.ndarray:
+        """The wrist centre's commanded world velocity of the last tick, after any filter [m/s]. (3,)"""
+        return self._r_A_dot
 
     def reset(self, start: Start, base_pose: np.ndarray, arm_q: np.ndarray) -> None:
         """Put the virtual vehicles at their start: s_A and the base reference (default: the base)."""
@@ -156,6 +174,12 @@ class PaperController:
             self._q_dot[:] = 0.0  # never invert a (near) singular Jacobian: stop the arm, count it
             self.singular_ticks += 1
             singular = 1.0
+        if self.mink is not None:  # the same eq. (4) solved by mink, before any limiting
+            self.mink.solve(base_pose, arm_q, r_dot, v_B, omega_B, self.dt, self._q_dot_mink)
+            if self.ik_mode == "mink":
+                self._q_dot[:] = self._q_dot_mink
+            else:
+                np.subtract(self._q_dot_mink, self._q_dot, out=self.ik_difference)
         self._limit_arm(arm_q)
 
         # Actuator commands: unicycle map (eq. 3), arm, wrist hold.

@@ -7,7 +7,6 @@ controller's belief), is checked against the scenario's workspace bounds [P_min,
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from typing import Callable, Protocol
@@ -16,7 +15,7 @@ import mujoco
 import numpy as np
 
 from mmsim import kinematics as kin
-from mmsim.controller import T, TELEMETRY_FIELDS, BaseLimits, PaperController
+from mmsim.controller import TELEMETRY_FIELDS, BaseLimits, PaperController
 from mmsim.disturbances import DisturbanceSchedule, add_obstacles
 from mmsim.errors import SimulationFault
 from mmsim.result import Result
@@ -85,6 +84,7 @@ class Runner:
             from mmsim.mink_ik import MinkArmIK
 
             self.mink = MinkArmIK(self.model, self.robot)
+            self.controller.use_mink(self.mink, ik)
 
     # ------------------------------------------------------------------------------------------
     def run(self, duration: float | None = None) -> Result:
@@ -143,8 +143,8 @@ class Runner:
                 self.disturbances.measure(t, base_meas)
                 arm_q = d.qpos[qadr_arm]
                 self.controller.step(base_meas, arm_q, ctrl)
-                if self.mink is not None:
-                    self._mink_tick(tick, base_meas, arm_q, ctrl, ik_diff)
+                if ik_diff is not None:
+                    ik_diff[tick] = self.controller.ik_difference
                 self.disturbances.command(t, ctrl, d)
                 for i in range(9):
                     c = ctrl[i]
@@ -245,11 +245,3 @@ class Runner:
         if w[_BADQACC] or w[_BADQPOS] or w[_BADQVEL] or not math.isfinite(d.qpos[0] + d.qvel[0]):
             detail = self._mujoco_warnings[-1] if self._mujoco_warnings else "non-finite state"
             raise SimulationFault(t_tick, f"MuJoCo: {detail}")
-
-    def _mink_tick(self, tick, base_meas, arm_q, ctrl, ik_diff) -> None:
-        v_B, omega_B = self.controller.telemetry[T["v_B"]], self.controller.telemetry[T["omega_B"]]
-        q_dot = self.mink.solve(base_meas, arm_q, self.controller._r_A_dot, v_B, omega_B, self.scenario.rates.ctrl_dt)
-        if self.ik == "both":
-            ik_diff[tick] = q_dot - ctrl[3:6]
-        else:
-            ctrl[3:6] = q_dot
