@@ -50,6 +50,7 @@ TELEMETRY_FIELDS = (
     "guard_radial_mps", "guard_active", "governor_active",
 )
 T = {name: i for i, name in enumerate(TELEMETRY_FIELDS)}
+_N_CORE = T["base_limited"] + 1  # the fields every controller writes; the rest are the guard's
 
 
 class BaseLimits:
@@ -192,16 +193,17 @@ class PaperController:
 
         # Telemetry, then advance the virtual vehicles (forward Euler over one control period).
         rB, rA = coord.rho_r_rate_terms(g.v_B0, cos_base, s_B_dot, speed_A, cos_arm, s_A_dot)
-        tm[0], tm[1], tm[2], tm[3] = self.s_A, self.s_B, s_A_dot, s_B_dot
-        tm[4], tm[5], tm[6], tm[7], tm[8] = x_Ad, y_Ad, z_Ad, self.x_Bd, self.y_Bd
-        tm[9], tm[10], tm[11] = x_A, y_A, z_A
-        tm[12], tm[13], tm[14], tm[15], tm[16] = rho_A, rho_B, rho_r, gains.R_min, gains.R_max
-        tm[17], tm[18], tm[19], tm[20] = S_BA, S_AB, rB, rA
-        tm[21], tm[22], tm[23], tm[24] = self.theta_Bd, dtheta_B, v_B, omega_B
-        tm[25:28] = ctrl_out[3:6]
-        tm[28:31] = ctrl_out[6:9]
-        tm[31] = kin.jacobian_determinant(geom, arm_q)
-        tm[32], tm[33] = singular, limited
+        qd = self._q_dot
+        tm[:_N_CORE] = (
+            self.s_A, self.s_B, s_A_dot, s_B_dot,
+            x_Ad, y_Ad, z_Ad, self.x_Bd, self.y_Bd,
+            x_A, y_A, z_A,
+            rho_A, rho_B, rho_r, gains.R_min, gains.R_max,
+            S_BA, S_AB, rB, rA,
+            self.theta_Bd, dtheta_B, v_B, omega_B,
+            qd[0], qd[1], qd[2], ctrl_out[6], ctrl_out[7], ctrl_out[8],
+            kin.jacobian_determinant(geom, arm_q), singular, limited,
+        )  # the first _N_CORE fields of TELEMETRY_FIELDS, in order
 
         self.s_A = min(self.path.s_end, max(0.0, self.s_A + s_A_dot * self.dt))
         self.s_B += s_B_dot * self.dt

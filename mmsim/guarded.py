@@ -50,6 +50,7 @@ REVERSE_HYSTERESIS_RAD = 0.3
 JOINT_STOP_RAD = 0.02
 # The heading loop is weighted by rho_B^2 / (rho_B^2 + HEADING_FADE_M^2) [m].
 HEADING_FADE_M = 0.02
+_GUARD_RADIAL, _GUARD_ACTIVE, _GOVERNOR_ACTIVE = T["guard_radial_mps"], T["guard_active"], T["governor_active"]
 
 
 class GuardedController(PaperController):
@@ -76,10 +77,10 @@ class GuardedController(PaperController):
         self.r_cyl = kin.shoulder_singularity_radius(geometry, workspace.shoulder_margin + guard.margin)
         self.R_d = guard.R_d if guard.R_d is not None else 0.5 * (gains.R_min + gains.R_max)
         self.phi_feedforward = gains.v_A0 / gains.v_B0
-        self.q_dot_max = np.asarray(ctrl_max, dtype=float)[:3]  # (3,) joint speed limits [rad/s]
+        self.q_dot_max = tuple(float(v) for v in ctrl_max[:3])  # joint speed limits [rad/s]
         # The arm stops JOINT_STOP_RAD short of each limit and slows within joint_limit_margin of that.
-        self.q_lo = np.array(geometry.q_min[:3]) + JOINT_STOP_RAD
-        self.q_hi = np.array(geometry.q_max[:3]) - JOINT_STOP_RAD
+        self.q_lo = tuple(q + JOINT_STOP_RAD for q in geometry.q_min[:3])
+        self.q_hi = tuple(q - JOINT_STOP_RAD for q in geometry.q_max[:3])
         self.reversing = False
 
     def reset(self, start, base_pose, arm_q) -> None:
@@ -90,7 +91,7 @@ class GuardedController(PaperController):
     def _gripper_reference_rate(self, S_AB, rho_A, speed_A, x_B, y_B, pe) -> float:
         rate = super()._gripper_reference_rate(max(0.0, S_AB), rho_A, speed_A, x_B, y_B, pe)
         bound = self._governor_bound(x_B, y_B, pe)
-        self.telemetry[T["governor_active"]] = float(bound < rate)
+        self.telemetry[_GOVERNOR_ACTIVE] = float(bound < rate)
         return min(rate, max(0.0, bound))
 
     def _governor_bound(self, x_B: float, y_B: float, pe: np.ndarray) -> float:
@@ -160,19 +161,19 @@ class GuardedController(PaperController):
         dx, dy, dz = ux2 - ux, uy2 - uy, uz2 - uz
         r_dot[0], r_dot[1], r_dot[2] = ux2, uy2, uz2
         tm = self.telemetry
-        tm[T["guard_radial_mps"]] = dx * nx + dy * ny + dz * nz
-        tm[T["guard_active"]] = float(dx * dx + dy * dy + dz * dz > 1e-18)
+        tm[_GUARD_RADIAL] = dx * nx + dy * ny + dz * nz
+        tm[_GUARD_ACTIVE] = float(dx * dx + dy * dy + dz * dz > 1e-18)
 
     def _limit_arm(self, arm_q: np.ndarray) -> None:
         """Scale q_dot(1:3) uniformly into the speed limits and the joint-limit slow-down."""
         qd = self._q_dot
         margin = self.guard.joint_limit_margin
         scale = 1.0
-        for i in range(3):
-            v = qd[i]
+        for i, v in enumerate(qd.tolist()):
             if v == 0.0:
                 continue
-            room = (self.q_hi[i] - arm_q[i]) if v > 0.0 else (arm_q[i] - self.q_lo[i])
+            q = float(arm_q[i])
+            room = (self.q_hi[i] - q) if v > 0.0 else (q - self.q_lo[i])
             allowed = self.q_dot_max[i]
             if room < margin:  # toward the limit: the allowed speed falls linearly to 0 at the stop
                 allowed *= max(0.0, room) / margin

@@ -116,7 +116,7 @@ class Runner:
         ctrl = np.zeros(9)
         base_meas = np.zeros(3)
         act = rb.actuator_id
-        lo, hi = rb.ctrl_min, rb.ctrl_max
+        lo, hi = rb.ctrl_min.tolist(), rb.ctrl_max.tolist()
         qadr_base, qadr_arm = rb.qpos_adr[:3], rb.qpos_adr[3:]
         wrist_rel = d.sensordata[rb.sensor_wrist_adr : rb.sensor_wrist_adr + 3]  # view, refreshed by mj_step
         site_w = d.site_xpos[rb.site_wrist]
@@ -146,8 +146,7 @@ class Runner:
                 if ik_diff is not None:
                     ik_diff[tick] = self.controller.ik_difference
                 self.disturbances.command(t, ctrl, d)
-                for i in range(9):
-                    c = ctrl[i]
+                for i, c in enumerate(ctrl.tolist()):
                     if c < lo[i]:
                         ctrl[i] = lo[i]
                         clipped[i] += 1
