@@ -255,6 +255,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from mmsim.sweep import run_sweep_cli
 
     _check_output(args.out, "--out")
+    _sigterm_as_interrupt()
     return run_sweep_cli(args)
 
 

@@ -159,7 +159,9 @@ class PaperController:
         x_Bd_dot, y_Bd_dot = dpB * s_B_dot, dqB * s_B_dot
 
         # Base law (Algorithm 3.1, eq. 8, corrected).
-        v_B, omega_B, dtheta_B = self._base_law(self.x_Bd - x_B, self.y_Bd - y_B, rho_B, theta_B, x_Bd_dot, y_Bd_dot)
+        v_B, omega_B, dtheta_B = self._base_law(
+            self.x_Bd - x_B, self.y_Bd - y_B, rho_B, theta_B, x_Bd_dot, y_Bd_dot, x_Ad - x_B, y_Ad - y_B
+        )
         v_B, omega_B, limited = self._limit_base(v_B, omega_B)
 
         # Arm law (eq. 9) and joint velocities (eq. 4).
@@ -228,9 +230,13 @@ class PaperController:
         return S_BA * self.c_B * math.exp(-self.gains.alpha_B * rho_B)
 
     def _base_law(
-        self, dx: float, dy: float, rho_B: float, theta_B: float, x_Bd_dot: float, y_Bd_dot: float
+        self, dx: float, dy: float, rho_B: float, theta_B: float, x_Bd_dot: float, y_Bd_dot: float,
+        gripper_dx: float = 0.0, gripper_dy: float = 0.0,
     ) -> tuple[float, float, float]:
         """Algorithm 3.1 (eq. 8, corrected): (v_B, omega_B, dtheta_B) from the error to the base reference.
+
+        (dx, dy): base reference minus base [m]; (gripper_dx, gripper_dy): gripper reference minus base [m],
+        which the printed law does not use.
 
         v_B = gamma rho_B cos(dtheta_B), omega_B = k_B dtheta_B + theta_Bd_dot, with
         theta_Bd_dot = (dx dy_dot - dy dx_dot) / rho_B^2 (guarded by eps^2) and dtheta_B wrapped to (-pi, pi].

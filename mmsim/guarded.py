@@ -29,9 +29,11 @@ takes to keep the wrist in the dextrous workspace at every physics step (NOTES s
    at the rate v_B0 / w whether the gripper reference moves or waits, so the base reference backs off
    when the gripper path comes back toward the base. S_AB is kept but never below 0: the gripper
    reference waits rather than running backwards along its path (the printed livelock).
-5. The base may drive backwards: when its reference falls behind it (more than 90 degrees plus a
-   hysteresis of 0.3 rad), it reverses instead of turning around, so the arm keeps facing the path; and
-   its heading loop fades out as rho_B -> 0, where the direction to the reference is meaningless.
+5. The base may drive backwards: when its reference lies on the far side from the gripper reference
+   (the cosine between the two directions below -0.3, back above 0.3), it reverses instead of turning
+   its back on the path, so the arm keeps facing the gripper path (joint 1 cannot reach behind the
+   base); and its heading loop fades out as rho_B -> 0, where the direction to the reference is
+   meaningless.
 """
 
 from __future__ import annotations
@@ -46,7 +48,8 @@ from mmsim.kinematics import ArmGeometry
 from mmsim.paths import Path
 from mmsim.scenario import Gains, Guard, Workspace
 
-REVERSE_HYSTERESIS_RAD = 0.3
+# Reverse when cos(way to the base reference, way to the gripper reference) < -0.3, forward above 0.3.
+REVERSE_HYSTERESIS = 0.3
 JOINT_STOP_RAD = 0.02
 # The heading loop is weighted by rho_B^2 / (rho_B^2 + HEADING_FADE_M^2) [m].
 HEADING_FADE_M = 0.02
@@ -118,18 +121,22 @@ class GuardedController(PaperController):
         phi = max(-gd.phi_max, min(gd.phi_max, phi))
         return phi * self.c_B * math.exp(-self.gains.alpha_B * rho_B)
 
-    def _base_law(self, dx, dy, rho_B, theta_B, x_Bd_dot, y_Bd_dot) -> tuple[float, float, float]:
-        """The paper's base law, driving backwards when the reference is behind, and with the heading
-        loop faded out as rho_B -> 0, where the direction to the reference is meaningless."""
+    def _base_law(self, dx, dy, rho_B, theta_B, x_Bd_dot, y_Bd_dot, gripper_dx=0.0, gripper_dy=0.0):
+        """The paper's base law, but the base drives backwards when its reference lies on the side away
+        from the gripper reference, so that the arm keeps facing the gripper path (joint 1 cannot reach
+        behind the base), and with the heading loop faded out as rho_B -> 0."""
         g = self.gains
         if rho_B > THETA_BD_HOLD_M:
             self.theta_Bd = math.atan2(dy, dx)
         dtheta = math.remainder(self.theta_Bd - theta_B, 2.0 * math.pi)
-        half = 0.5 * math.pi
-        if self.reversing and abs(dtheta) < half - REVERSE_HYSTERESIS_RAD:
-            self.reversing = False
-        elif not self.reversing and abs(dtheta) > half + REVERSE_HYSTERESIS_RAD:
-            self.reversing = True
+        rho_g = math.hypot(gripper_dx, gripper_dy)
+        if rho_g > THETA_BD_HOLD_M and rho_B > THETA_BD_HOLD_M:
+            # cosine between the way to the base reference and the way to the gripper reference
+            side = (dx * gripper_dx + dy * gripper_dy) / (rho_B * rho_g)
+            if self.reversing and side > REVERSE_HYSTERESIS:
+                self.reversing = False
+            elif not self.reversing and side < -REVERSE_HYSTERESIS:
+                self.reversing = True
         v_B = g.gamma * rho_B * math.cos(dtheta)  # negative when the reference is behind
         dtheta_B = math.remainder(dtheta + math.pi, 2.0 * math.pi) if self.reversing else dtheta
         dx_dot = x_Bd_dot - v_B * math.cos(theta_B)

@@ -1,0 +1,367 @@
+"""`mmsim sweep`: randomized trials of one scenario over the ranges its [sweep] table declares.
+
+A `Trial` is drawn from its own random stream, `SeedSequence(seed).spawn(n)[index]`, so trial k is the
+same whatever the number of trials and whichever process runs it. `apply_trial` turns it into a scenario;
+`run_trial` runs one and returns a JSON-ready row; `run_trials` runs many in worker processes (or on Ray)
+and returns the rows ordered by trial index.
+
+Exit status of `mmsim sweep`: 1 if any trial violated the workspace; otherwise 3 if any trial had a
+simulation fault; otherwise 1 if any trial did not complete its path; otherwise 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import dataclasses
+import math
+import multiprocessing
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from mmsim.errors import MmsimError
+from mmsim.scenario import (ActuatorWeakness, BaseHold, Disturbance, Obstacle, OdometryNoise, Push, Scenario,
+                            Sweep)
+
+MIN_WINDOW_S = 0.1  # [s] a scaled disturbance window is never shorter than this
+SEED_BOUND = 2**31  # trial run seeds are drawn from [0, SEED_BOUND)
+WORST_SHOWN = 10  # trials listed when there are more than TABLE_ALL
+TABLE_ALL = 20  # up to this many trials, the table lists every one
+RAY_HINT = "pip install 'mmsim[cluster]'"
+
+Progress = Callable[[int, int], None]  # (trials done, trials in all)
+_KINDS = {BaseHold: "base_hold", Push: "push", OdometryNoise: "odometry_noise", ActuatorWeakness: "actuator_weakness"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Trial:
+    """One draw of a sweep. Per-window tuples list the scenario's disturbances, then its obstacles;
+    None where the value does not apply (an obstacle that is always there; a base hold's magnitude)."""
+
+    index: int
+    seed: int  # the run's seed (odometry noise)
+    base_offset: tuple[float, float, float]  # added to the start pose: dx [m], dy [m], dyaw [rad]
+    window_shift: tuple[float | None, ...]  # [s] added to the window's start
+    window_scale: tuple[float | None, ...]  # factor on the window's length
+    magnitude_scale: tuple[float | None, ...]  # factor per disturbance (force, noise, missing fraction)
+
+
+def window_names(scenario: Scenario) -> list[str]:
+    """Names of the windows in a Trial's per-window tuples, in their order."""
+    return ([f"disturbances[{i}] {_KINDS[type(d)]}" for i, d in enumerate(scenario.disturbances)]
+            + [f"obstacles[{i}] {ob.name}" for i, ob in enumerate(scenario.obstacles)])
+
+
+def draw_trials(scenario: Scenario, n: int, seed: int) -> list[Trial]:
+    """n trials of the scenario's [sweep] ranges; trial k depends only on (seed, k) and the scenario."""
+    sw = scenario.sweep
+    trials = []
+    for index, stream in enumerate(np.random.SeedSequence(seed).spawn(n)):
+        rng = np.random.default_rng(stream)
+        # A fixed order of draws: every value is drawn, applicable or not, so streams stay aligned.
+        run_seed = int(rng.integers(SEED_BOUND))
+        a, b = sw.base_offset_xy, sw.base_offset_yaw
+        offset = (float(rng.uniform(-a, a)), float(rng.uniform(-a, a)), float(rng.uniform(-b, b)))
+        shift, scale, magnitude = [], [], []
+        for d in scenario.disturbances:
+            shift.append(float(rng.uniform(-sw.disturbance_shift, sw.disturbance_shift)))
+            scale.append(float(rng.uniform(*sw.disturbance_duration_scale)))
+            m = float(rng.uniform(*sw.disturbance_magnitude_scale))
+            magnitude.append(m if isinstance(d, (Push, OdometryNoise, ActuatorWeakness)) else None)
+        for ob in scenario.obstacles:
+            s = float(rng.uniform(-sw.disturbance_shift, sw.disturbance_shift))
+            k = float(rng.uniform(*sw.disturbance_duration_scale))
+            timed = ob.start > 0.0 or math.isfinite(ob.end)
+            shift.append(s if timed else None)
+            scale.append(k if math.isfinite(ob.end) else None)
+        trials.append(Trial(index, run_seed, offset, tuple(shift), tuple(scale), tuple(magnitude)))
+    return trials
+
+
+def _window(start: float, end: float, shift: float | None, scale: float | None) -> tuple[float, float]:
+    """[start, end) moved by shift (kept at t >= 0) and its length scaled (at least MIN_WINDOW_S)."""
+    new_start = max(0.0, start + (shift or 0.0))
+    if not math.isfinite(end):
+        return new_start, end
+    length = (end - start) * (1.0 if scale is None else scale)
+    return new_start, new_start + max(MIN_WINDOW_S, length)
+
+
+def _scaled(d: Disturbance, m: float | None) -> Disturbance:
+    if m is None:
+        return d
+    if isinstance(d, Push):
+        return dataclasses.replace(d, force=tuple(m * f for f in d.force))
+    if isinstance(d, OdometryNoise):
+        return dataclasses.replace(d, sigma_xy=m * d.sigma_xy, sigma_yaw=m * d.sigma_yaw,
+                                   bias=tuple(m * b for b in d.bias))
+    if isinstance(d, ActuatorWeakness):
+        missing = min(1.0, max(0.0, m * (1.0 - d.fraction)))
+        return dataclasses.replace(d, fraction=1.0 - missing)
+    return d
+
+
+def apply_trial(scenario: Scenario, trial: Trial) -> Scenario:
+    """The scenario as the trial perturbs it, with seed = trial.seed.
+
+    The base starts at its pose plus trial.base_offset with the arm's joint angles unchanged; its
+    reference stays where it was (a base reference left unset is pinned at the unperturbed base).
+    """
+    st = scenario.start
+    x, y, yaw = st.base_pose
+    dx, dy, dyaw = trial.base_offset
+    reference = st.base_reference if st.base_reference is not None else (x, y)
+    start = dataclasses.replace(st, base_pose=(x + dx, y + dy, yaw + dyaw), base_reference=reference)
+    n_d = len(scenario.disturbances)
+    n_w = n_d + len(scenario.obstacles)
+    if (len(trial.window_shift), len(trial.window_scale), len(trial.magnitude_scale)) != (n_w, n_w, n_d):
+        raise ValueError(f"trial {trial.index} was drawn for another scenario: {len(trial.window_shift)} windows "
+                         f"and {len(trial.magnitude_scale)} disturbances, {scenario.name!r} has {n_w} and {n_d}")
+    disturbances = []
+    for i, d in enumerate(scenario.disturbances):
+        a, b = _window(d.start, d.end, trial.window_shift[i], trial.window_scale[i])
+        disturbances.append(dataclasses.replace(_scaled(d, trial.magnitude_scale[i]), start=a, end=b))
+    obstacles: list[Obstacle] = []
+    for i, ob in enumerate(scenario.obstacles):
+        a, b = _window(ob.start, ob.end, trial.window_shift[n_d + i], trial.window_scale[n_d + i])
+        obstacles.append(dataclasses.replace(ob, start=a, end=b))
+    return dataclasses.replace(scenario, start=start, disturbances=tuple(disturbances),
+                               obstacles=tuple(obstacles), seed=trial.seed)
+
+
+def run_trial(scenario: Scenario, trial: Trial, controller: str = "guarded", ik: str = "analytic",
+              duration: float | None = None) -> dict:
+    """Run one trial (duration [s]: None for the scenario's) and return its row for the table."""
+    from mmsim.runner import Runner
+
+    sc = apply_trial(scenario, trial)
+    row = {"index": trial.index, "seed": trial.seed,
+           "base_dx_m": trial.base_offset[0], "base_dy_m": trial.base_offset[1],
+           "base_dyaw_deg": math.degrees(trial.base_offset[2]),
+           "window_shift_s": list(trial.window_shift), "window_scale": list(trial.window_scale),
+           "magnitude_scale": list(trial.magnitude_scale),
+           "windows_s": [[w.start, w.end] for w in sc.disturbances + sc.obstacles]}
+    wall0 = time.perf_counter()
+    try:
+        summary = Runner(sc, controller=controller, ik=ik).run(duration).summary()
+    except MmsimError as err:  # a fault outside the physics loop (the runner reports those itself)
+        return {**row, "violations": 0, "min_margin_m": math.nan, "completed": False,
+                "progress_fraction": 0.0, "max_rho_A_m": math.nan, "max_rho_B_m": math.nan,
+                "sim_time_s": 0.0, "wall_time_s": time.perf_counter() - wall0,
+                "fault": f"{type(err).__name__}: {err}"}
+    if summary["interrupted"]:  # Ctrl-C in this process: stop the sweep, not only this trial
+        raise KeyboardInterrupt
+    ws, tr, pr = summary["workspace"], summary["tracking"], summary["progress"]
+    return {**row, "violations": ws["violations"], "min_margin_m": ws["min_margin_m"],
+            "completed": pr["completed"], "progress_fraction": pr["fraction"],
+            "max_rho_A_m": tr["max_rho_A_m"], "max_rho_B_m": tr["max_rho_B_m"],
+            "sim_time_s": summary["sim_time_s"], "wall_time_s": summary["wall_time_s"],
+            "fault": None if summary["fault"] is None else summary["fault"]["message"]}
+
+
+def run_trials(scenario: Scenario, trials: Sequence[Trial], *, controller: str = "guarded",
+               ik: str = "analytic", duration: float | None = None, workers: int | None = None,
+               ray_address: str | None = None, progress: Progress | None = None) -> list[dict]:
+    """Rows of run_trial for every trial, ordered by trial index.
+
+    workers: processes (default os.cpu_count(); 1 runs in this process). ray_address: None for local
+    processes; "" for a local Ray runtime; otherwise the address of a Ray cluster. progress(done, total)
+    is called as trials finish.
+    """
+    from mmsim.runner import CONTROLLERS, IK_MODES
+
+    if controller not in CONTROLLERS or ik not in IK_MODES:
+        raise ValueError(f"controller must be one of {CONTROLLERS} and ik one of {IK_MODES}, "
+                         f"got {controller!r}, {ik!r}")
+    workers = max(1, min(workers or os.cpu_count() or 1, len(trials) or 1))
+    report = progress or (lambda done, total: None)
+    job = (controller, ik, duration)
+    if ray_address is not None:
+        rows = _run_on_ray(scenario, trials, job, workers, ray_address, report)
+    elif workers == 1:
+        rows = []
+        for trial in trials:
+            rows.append(run_trial(scenario, trial, *job))
+            report(len(rows), len(trials))
+    else:
+        rows = _run_in_pool(scenario, trials, job, workers, report)
+    return sorted(rows, key=lambda r: r["index"])
+
+
+def _pool_context() -> multiprocessing.context.BaseContext:
+    """forkserver where there is one (no fork of a process that may hold MuJoCo or threads), else spawn."""
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+
+
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the parent, which cancels the trials not started and waits for the others."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_in_pool(scenario, trials, job, workers, report) -> list[dict]:
+    rows = []
+    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=_pool_context(),
+                                                initializer=_ignore_sigint) as pool:
+        futures = [pool.submit(run_trial, scenario, trial, *job) for trial in trials]
+        try:
+            for future in concurrent.futures.as_completed(futures):
+                rows.append(future.result())
+                report(len(rows), len(trials))
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+    return rows
+
+
+def _run_on_ray(scenario, trials, job, workers, address, report) -> list[dict]:
+    try:
+        import ray
+    except ImportError:
+        raise MmsimError(f"--ray needs Ray, which is not installed: {RAY_HINT}") from None
+    started = not ray.is_initialized()
+    if started:
+        local = {"num_cpus": workers} if not address else {}
+        ray.init(address=address or None, include_dashboard=False, log_to_driver=False,
+                 logging_level="WARNING", **local)
+    try:
+        remote = ray.remote(num_cpus=1)(run_trial)
+        scenario_ref = ray.put(scenario)
+        pending = [remote.remote(scenario_ref, trial, *job) for trial in trials]
+        rows = []
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            try:
+                rows.append(ray.get(done[0]))
+            except ray.exceptions.RayError as err:
+                raise MmsimError(f"a trial failed on Ray: {_last_line(str(err))}") from err
+            report(len(rows), len(trials))
+        return rows
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _last_line(text: str) -> str:
+    """The exception at the end of a Ray task's traceback, with a hint when the worker lacks mmsim."""
+    last = [ln.strip() for ln in text.splitlines() if ln.strip()][-1]
+    missing = "No module named 'mmsim" in last
+    return last + (" (the Ray workers need mmsim installed, or the driver's folder on their path)" if missing else "")
+
+
+# --- the command line ---------------------------------------------------------------------------
+
+
+def aggregate(rows: Sequence[dict]) -> dict:
+    """Totals over a sweep's rows (margins and tracking errors in [m]; nan-free where any is finite)."""
+    margins = [r["min_margin_m"] for r in rows if math.isfinite(r["min_margin_m"])]
+    rho_A = [r["max_rho_A_m"] for r in rows if math.isfinite(r["max_rho_A_m"])]
+    rho_B = [r["max_rho_B_m"] for r in rows if math.isfinite(r["max_rho_B_m"])]
+    return {"violating_trials": sum(1 for r in rows if r["violations"]),
+            "faulted_trials": sum(1 for r in rows if r["fault"]),
+            "completed_trials": sum(1 for r in rows if r["completed"]),
+            "min_margin_m": min(margins, default=math.nan),
+            "worst_max_rho_A_m": max(rho_A, default=math.nan),
+            "worst_max_rho_B_m": max(rho_B, default=math.nan)}
+
+
+def exit_status(rows: Sequence[dict]) -> int:
+    """1 for a violation; else 3 for a simulation fault; else 1 for an incomplete path; else 0."""
+    if any(r["violations"] for r in rows):
+        return 1
+    if any(r["fault"] for r in rows):
+        return 3
+    return 0 if all(r["completed"] for r in rows) else 1
+
+
+def _status(row: dict) -> str:
+    if row["violations"]:
+        return "VIOLATED"
+    if row["fault"]:
+        return "FAULT"
+    return "ok" if row["completed"] else "INCOMPLETE"
+
+
+_COLUMNS = (("trial", 5), ("seed", 10), ("dx mm", 7), ("dy mm", 7), ("dyaw deg", 8), ("violations", 10),
+            ("margin mm", 9), ("path %", 6), ("sim s", 6))
+HEADER = " ".join(f"{name:>{width}s}" for name, width in _COLUMNS) + "  status"
+
+
+def _line(row: dict) -> str:
+    values = (f"{row['index']:d}", f"{row['seed']:d}", f"{1000 * row['base_dx_m']:+.1f}",
+              f"{1000 * row['base_dy_m']:+.1f}", f"{row['base_dyaw_deg']:+.1f}", f"{row['violations']:d}",
+              f"{1000 * row['min_margin_m']:.1f}", f"{100 * row['progress_fraction']:.1f}", f"{row['sim_time_s']:.1f}")
+    return " ".join(f"{v:>{w}s}" for v, (_, w) in zip(values, _COLUMNS)) + f"  {_status(row)}"
+
+
+def format_table(rows: Sequence[dict]) -> list[str]:
+    """Every trial, or, beyond TABLE_ALL of them, the WORST_SHOWN worst: violating, faulted, incomplete,
+    then by smallest margin."""
+    if len(rows) <= TABLE_ALL:
+        return [HEADER] + [_line(r) for r in rows]
+    worst = sorted(rows, key=lambda r: (-r["violations"], not r["fault"], r["completed"],
+                                        r["min_margin_m"] if math.isfinite(r["min_margin_m"]) else -math.inf))
+    return [f"the {WORST_SHOWN} worst of {len(rows)} trials:", HEADER] + [_line(r) for r in worst[:WORST_SHOWN]]
+
+
+class _ProgressLine:
+    """`trials done / total` on an interactive terminal; nothing in a log."""
+
+    def __init__(self, stream=sys.stderr):
+        self.stream, self.enabled = stream, stream.isatty()
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.enabled:
+            self.stream.write(f"\rsweep: {done} / {total} trials")
+            self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self.stream.write("\r" + " " * 40 + "\r")
+            self.stream.flush()
+
+
+def run_sweep_cli(args: argparse.Namespace) -> int:
+    """`mmsim sweep`: draw, run, print the table, write --out; returns the exit status."""
+    from mmsim.result import write_json_atomic
+    from mmsim.scenario_file import load_scenario, with_overrides
+
+    scenario = with_overrides(load_scenario(args.scenario), duration=args.duration)
+    if scenario.sweep == Sweep():
+        sys.stderr.write(f"mmsim: note: {args.scenario} declares no [sweep] ranges; the trials differ only "
+                         "in their noise seed\n")
+    trials = draw_trials(scenario, args.trials, args.seed)
+    bar = _ProgressLine()
+    wall0 = time.perf_counter()
+    try:
+        rows = run_trials(scenario, trials, controller=args.controller, ik=args.ik, workers=args.workers,
+                          ray_address=args.ray, progress=bar)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - wall0
+    totals, status = aggregate(rows), exit_status(rows)
+    print("\n".join(format_table(rows)))
+    print(f"{scenario.name} [{args.controller}, ik {args.ik}], seed {args.seed}: {len(rows)} trials, "
+          f"{totals['violating_trials']} violating, {totals['faulted_trials']} faulted, "
+          f"{totals['completed_trials']} completed; min margin {1000 * totals['min_margin_m']:.1f} mm, "
+          f"worst rho_A {totals['worst_max_rho_A_m']:.3f} m, rho_B {totals['worst_max_rho_B_m']:.3f} m; "
+          f"{wall:.1f} s wall")
+    for row in [r for r in rows if r["fault"]][:WORST_SHOWN]:
+        sys.stderr.write(f"mmsim: trial {row['index']}: {row['fault']}\n")
+    if args.out:
+        sw = scenario.sweep
+        write_json_atomic(args.out, {
+            "scenario": scenario.name, "source": scenario.source, "controller": args.controller,
+            "ik": args.ik, "seed": args.seed, "n_trials": len(rows), "duration_s": scenario.duration,
+            "ray": args.ray is not None, "wall_time_s": wall, "exit_status": status,
+            "sweep": {"base_offset_xy_m": sw.base_offset_xy, "base_offset_yaw_deg": math.degrees(sw.base_offset_yaw),
+                      "disturbance_shift_s": sw.disturbance_shift,
+                      "disturbance_duration_scale": list(sw.disturbance_duration_scale),
+                      "disturbance_magnitude_scale": list(sw.disturbance_magnitude_scale)},
+            "windows": window_names(scenario), "aggregate": totals, "trials": rows})
+    return status
