@@ -194,9 +194,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     scenario = with_overrides(load_scenario(args.scenario), duration=args.duration, seed=args.seed)
     recorder = None
     if args.rrd or args.spawn or args.connect is not None:
+        from mmsim.errors import MmsimError
         from mmsim.recording import make_recorder
 
-        recorder = make_recorder(rrd=args.rrd, spawn=args.spawn, connect=args.connect)
+        try:
+            recorder = make_recorder(rrd=args.rrd, spawn=args.spawn, connect=args.connect)
+        except MmsimError as err:  # an output that cannot be opened is bad input
+            raise _BadOutput(str(err)) from None
     bar = _ProgressBar() if not args.quiet else None
     _sigterm_as_interrupt()
     runner = Runner(scenario, controller=args.controller, ik=args.ik, recorder=recorder, progress=bar)

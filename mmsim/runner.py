@@ -183,6 +183,10 @@ class Runner:
             fault = err
         except KeyboardInterrupt:
             interrupted = True
+        except BaseException:
+            if self.recorder is not None:  # keep what was recorded so far
+                self.recorder.end(self)
+            raise
         finally:
             mujoco.set_mju_user_warning(previous_handler)
         # The last state reached: its distance too.

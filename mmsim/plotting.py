@@ -1,0 +1,118 @@
+"""The paper's Figures 3 and 4 for one run, as a PNG (matplotlib, the optional `plot` extra).
+
+Left: Figure 3, the xy plane: the desired gripper path, the base path as the planner built it (the base
+reference), the actual wrist and base paths, obstacles. Right: Figure 4's panels, the tracking errors
+rho_B and rho_A, the shoulder-wrist distance against [P_min, P_max], the projected distance against its
+bounds at the actual wrist height (and the reference separation rho_r against [R_min, R_max]); below them
+S_BA and S_AB, v_B and omega_B. Disturbance windows are shaded on the time axes.
+
+Drawn on a `Figure` with the Agg canvas: no pyplot, no global backend change, safe headless and in threads.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+
+from mmsim.errors import MmsimError
+from mmsim.result import Result
+from mmsim.scenario import Scenario
+
+FIGSIZE_IN = (15.0, 9.0)  # width, height [inch]; the PNG is FIGSIZE_IN * dpi pixels
+PATH_SAMPLES = 500
+BOUND_STYLE = dict(color="0.45", lw=1.0, ls="--")
+
+
+def _matplotlib():
+    try:
+        from matplotlib.figure import Figure
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.patches import Rectangle
+        from matplotlib.transforms import Affine2D
+    except ImportError as err:
+        raise MmsimError("plotting needs matplotlib: pip install 'mmsim[plot]'") from err
+    return Figure, FigureCanvasAgg, Rectangle, Affine2D
+
+
+def plot_result(result: Result, scenario: Scenario, out_png: str, dpi: int = 100) -> str:
+    """Draw Figures 3 and 4 of `result` to `out_png` (written atomically); returns the path."""
+    Figure, FigureCanvasAgg, Rectangle, Affine2D = _matplotlib()
+    fig = Figure(figsize=FIGSIZE_IN, dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)
+    grid = fig.add_gridspec(5, 2, width_ratios=(1.1, 1.0), height_ratios=(1, 1, 1, 0.8, 0.8))
+    tm, t = result.telemetry, result.t
+    status = "completed" if result.completed else f"{result.progress_fraction:.0%} of the path"
+    if result.interrupted:
+        status += ", interrupted"
+    if result.fault:
+        status += f", fault at {result.fault_time_s:.2f} s"
+    fig.suptitle(f"{result.scenario}: controller {result.controller}, {status}, "
+                 f"{result.violations} workspace violations (min margin {result.min_margin * 1e3:.0f} mm)")
+
+    # Figure 3: paths in the xy plane [m].
+    ax = fig.add_subplot(grid[:, 0])
+    desired = scenario.path.sample(PATH_SAMPLES)
+    ax.plot(desired[:, 0], desired[:, 1], color="0.6", lw=4, alpha=0.6, label="desired gripper path")
+    ax.plot(tm["x_Bd"], tm["y_Bd"], color="tab:blue", ls="--", label="planned base path (base reference)")
+    ax.plot(result.wrist[:, 0], result.wrist[:, 1], color="tab:red", lw=1.2, label="wrist centre (actual)")
+    ax.plot(result.base_pose[:, 0], result.base_pose[:, 1], color="tab:blue", lw=1.2, label="base (actual)")
+    for ob in scenario.obstacles:
+        box = Rectangle((-ob.size[0], -ob.size[1]), 2 * ob.size[0], 2 * ob.size[1], color="sienna", alpha=0.6)
+        box.set_transform(Affine2D().rotate(ob.yaw).translate(ob.pos[0], ob.pos[1]) + ax.transData)
+        ax.add_patch(box)
+    if t.size:
+        ax.plot(*result.base_pose[0, :2], "o", color="tab:blue", ms=6)
+        ax.plot(*result.wrist[0, :2], "o", color="tab:red", ms=6)
+    ax.set(xlabel="x [m]", ylabel="y [m]", title="Figure 3: gripper path and planned base path", aspect="equal")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+
+    # Figure 4 and the coordination panels, on a shared time axis [s].
+    axes = [fig.add_subplot(grid[i, 1]) for i in range(5)]
+    for a in axes[1:]:
+        a.sharex(axes[0])
+    a1, a2, a3, a4, a5 = axes
+    a1.plot(t, tm["rho_B"], label="rho_B")
+    a1.plot(t, tm["rho_A"], label="rho_A")
+    a1.set(ylabel="[m]", title="tracking errors")
+    a2.plot(result.t_step, result.P_step, color="tab:green", label="|wrist - shoulder|")
+    a2.axhline(result.P_min, **BOUND_STYLE, label="P_min, P_max")
+    a2.axhline(result.P_max, **BOUND_STYLE)
+    a2.set(ylabel="[m]", title="shoulder-wrist distance and the dextrous workspace")
+    lo, hi = result.projected_bounds()
+    a3.plot(t, result.projected_distance(), color="tab:green", label="projected distance")
+    a3.plot(t, lo, **BOUND_STYLE, label="R_min(z), R_max(z)")
+    a3.plot(t, hi, **BOUND_STYLE)
+    a3.plot(t, tm["rho_r"], color="tab:purple", lw=0.9, label="rho_r (references)")
+    a3.plot(t, tm["R_min"], color="tab:purple", lw=0.7, ls=":", label="R_min, R_max")
+    a3.plot(t, tm["R_max"], color="tab:purple", lw=0.7, ls=":")
+    a3.set(ylabel="[m]", title="projected distance and the projected workspace")
+    a4.plot(t, tm["S_BA"], label="S_BA")
+    a4.plot(t, tm["S_AB"], label="S_AB")
+    a4.set(title="coordination")
+    a5.plot(t, tm["v_B"], label="v_B [m/s]")
+    a5.plot(t, tm["omega_B"], label="omega_B [rad/s]")
+    a5.set(xlabel="t [s]", title="base commands")
+    for a in axes:
+        for d in scenario.disturbances:
+            a.axvspan(d.start, min(d.end, t[-1] if t.size else d.end), color="orange", alpha=0.12, lw=0)
+        if not math.isnan(result.completed_at):
+            a.axvline(result.completed_at, color="0.3", lw=0.8, ls=":")
+        a.legend(loc="upper right", fontsize=7, ncol=3)
+        a.grid(alpha=0.3)
+    for a in axes[:-1]:
+        a.tick_params(labelbottom=False)
+
+    folder = os.path.dirname(os.path.abspath(out_png))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            fig.savefig(f, format="png", dpi=dpi)
+        os.replace(tmp, out_png)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return out_png
+
