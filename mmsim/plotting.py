@@ -64,7 +64,8 @@ def plot_result(result: Result, scenario: Scenario, out_png: str, dpi: int = 100
     if t.size:
         ax.plot(*result.base_pose[0, :2], "o", color="tab:blue", ms=6)
         ax.plot(*result.wrist[0, :2], "o", color="tab:red", ms=6)
-    ax.set(xlabel="x [m]", ylabel="y [m]", title="Figure 3: gripper path and planned base path", aspect="equal")
+    ax.set(xlabel="x [m]", ylabel="y [m]", title="Figure 3: gripper path and planned base path")
+    ax.set_aspect("equal", adjustable="datalim")  # metres alike on both axes; the panel keeps its size
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
 
