@@ -21,8 +21,9 @@ takes to keep the wrist in the dextrous workspace at every physics step (NOTES s
 3. Reference governor: the gripper reference s_A moves only as far as the shell around the actual
    shoulder allows: with e_d = r_Ad - s and g = e_d . r_A', s_A_dot <= kappa h_out(e_d) / (2 g) for
    g > 0, and the mirror bounds for the inner shell and the cylinder. The shoulder's own motion is left
-   out (taken as zero), which is conservative and needs no base velocity estimate: the reference waits
-   for the base as the paper's conclusion promises, including when a safety behaviour holds the base.
+   out (taken as zero), so it needs no base velocity estimate, which odometry noise and a held base
+   would corrupt: the reference waits for the base as the paper's conclusion promises. (It is the
+   reference that is bounded here; the filter of 1 is what guarantees the actual wrist.)
 4. Separation regulated in both directions: s_B_dot = phi c_B exp(-alpha_B rho_B) in place of S_BA, with
    phi = clip(v_A / v_B0 + (rho_r - R_d) / w, -phi_max, phi_max) and v_A the gripper reference's velocity
    along the base path's heading. NOTES fix 3 plus that feed-forward: the separation converges to R_d
@@ -183,7 +184,7 @@ class GuardedController(PaperController):
             room = (self.q_hi[i] - q) if v > 0.0 else (q - self.q_lo[i])
             allowed = self.q_dot_max[i]
             if room < margin:  # toward the limit: the allowed speed falls linearly to 0 at the stop
-                allowed *= max(0.0, room) / margin
+                allowed = allowed * max(0.0, room) / margin if margin > 0.0 else 0.0
             if abs(v) * scale > allowed:
                 scale = allowed / abs(v)
         if scale < 1.0:

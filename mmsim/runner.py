@@ -158,16 +158,17 @@ class Runner:
                 t_tick[tick] = t
                 telem[tick] = tm
                 base_tick[tick] = d.qpos[qadr_base]
-                wrist_tick[tick] = site_w
                 ctrl_tick[tick] = ctrl
-                if self.recorder is not None and t >= next_log - 1e-9:
-                    self.recorder.log(self, t)
-                    next_log += log_dt
 
-                for _ in range(n_sub):
+                for k in range(n_sub):
                     mujoco.mj_step(m, d)
-                    rel_step[step] = wrist_rel  # the sensor holds the state this step started from
+                    rel_step[step] = wrist_rel  # sensors and sites hold the state this step started from
                     step += 1
+                    if k == 0:  # so after the first step they describe the state at t
+                        wrist_tick[tick] = site_w
+                        if self.recorder is not None and t >= next_log - 1e-9:
+                            self.recorder.log(self, t)
+                            next_log += log_dt
                 self._check_divergence(d, t)
 
                 if math.isnan(completed_at) and self._completed(site_w):
