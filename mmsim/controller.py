@@ -108,7 +108,7 @@ class PaperController:
         self.theta_AB = float(base_pose[2])  # heading of the base path, eq. (13)
         self.theta_Bd = float(base_pose[2])
         self.v_B = self.omega_B = 0.0  # the commands of the previous tick, for the acceleration limits
-        self.wrist_hold = np.array(arm_q[3:6], dtype=float)
+        self.wrist_hold = [float(v) for v in arm_q[3:6]]
         self.singular_ticks = 0
         self.telemetry[:] = 0.0
 
@@ -125,7 +125,8 @@ class PaperController:
         x_B, y_B, theta_B = float(base_pose[0]), float(base_pose[1]), float(base_pose[2])
 
         # Measured wrist centre, world frame, from the joint angles and the base pose estimate.
-        q1, q2, q3 = float(arm_q[0]), float(arm_q[1]), float(arm_q[2])
+        q = arm_q.tolist()  # Python floats: the scalar math below is several times faster on them
+        q1, q2, q3 = q[0], q[1], q[2]
         x_A, y_A, z_A = kin.wrist_world_xyz(geom, x_B, y_B, theta_B, q1, q2, q3)
         cb, sb = math.cos(theta_B), math.sin(theta_B)
 
@@ -169,10 +170,10 @@ class PaperController:
         r_dot[0] = gains.k_A * (x_Ad - x_A)
         r_dot[1] = gains.k_A * (y_Ad - y_A)
         r_dot[2] = gains.k_A * (z_Ad - z_A)
-        self._filter_arm_command(r_dot, x_B, y_B, x_A, y_A, z_A, v_B, omega_B, theta_B, arm_q)
+        self._filter_arm_command(r_dot, x_B, y_B, x_A, y_A, z_A, v_B, omega_B, theta_B, q)
         singular = 0.0
         try:
-            kin.arm_joint_velocities(geom, theta_B, arm_q, r_dot, v_B, omega_B, self._q_dot)
+            kin.arm_joint_velocities(geom, theta_B, q, r_dot, v_B, omega_B, self._q_dot)
         except SingularJacobianError:
             self._q_dot[:] = 0.0  # never invert a (near) singular Jacobian: stop the arm, count it
             self.singular_ticks += 1
@@ -183,7 +184,7 @@ class PaperController:
                 self._q_dot[:] = self._q_dot_mink
             else:
                 np.subtract(self._q_dot_mink, self._q_dot, out=self.ik_difference)
-        self._limit_arm(arm_q)
+        self._limit_arm(q)
 
         # Actuator commands: unicycle map (eq. 3), arm, wrist hold.
         ctrl_out[0] = v_B * cb
@@ -191,7 +192,7 @@ class PaperController:
         ctrl_out[2] = omega_B
         ctrl_out[3:6] = self._q_dot
         for i in range(3):
-            ctrl_out[6 + i] = WRIST_HOLD_GAIN * (self.wrist_hold[i] - arm_q[3 + i])
+            ctrl_out[6 + i] = WRIST_HOLD_GAIN * (self.wrist_hold[i] - q[3 + i])
 
         # Telemetry, then advance the virtual vehicles (forward Euler over one control period).
         rB, rA = coord.rho_r_rate_terms(g.v_B0, cos_base, s_B_dot, speed_A, cos_arm, s_A_dot)
@@ -204,7 +205,7 @@ class PaperController:
             S_BA, S_AB, rB, rA,
             self.theta_Bd, dtheta_B, v_B, omega_B,
             qd[0], qd[1], qd[2], ctrl_out[6], ctrl_out[7], ctrl_out[8],
-            kin.jacobian_determinant(geom, arm_q), singular, limited,
+            kin.jacobian_determinant(geom, q), singular, limited,
         )  # the first _N_CORE fields of TELEMETRY_FIELDS, in order
 
         self.s_A = min(self.path.s_end, max(0.0, self.s_A + s_A_dot * self.dt))

@@ -117,7 +117,7 @@ class Runner:
         base_meas = np.zeros(3)
         act = rb.actuator_id
         lo, hi = rb.ctrl_min.tolist(), rb.ctrl_max.tolist()
-        qadr_base, qadr_arm = rb.qpos_adr[:3], rb.qpos_adr[3:]
+        qadr_base, qadr_arm, act = _as_slice(rb.qpos_adr[:3]), _as_slice(rb.qpos_adr[3:]), _as_slice(act)
         wrist_rel = d.sensordata[rb.sensor_wrist_adr : rb.sensor_wrist_adr + 3]  # view, refreshed by mj_step
         site_w = d.site_xpos[rb.site_wrist]
         tm = self.controller.telemetry
@@ -249,3 +249,10 @@ class Runner:
         if w[_BADQACC] or w[_BADQPOS] or w[_BADQVEL] or not math.isfinite(d.qpos[0] + d.qvel[0]):
             detail = self._mujoco_warnings[-1] if self._mujoco_warnings else "non-finite state"
             raise SimulationFault(t_tick, f"MuJoCo: {detail}")
+
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """A slice for consecutive indices (a view, no copy when read), else the index array itself."""
+    if index.size and np.all(np.diff(index) == 1):
+        return slice(int(index[0]), int(index[-1]) + 1)
+    return index

@@ -196,7 +196,12 @@ def run_trials(scenario: Scenario, trials: Sequence[Trial], *, controller: str =
 def _pool_context() -> multiprocessing.context.BaseContext:
     """forkserver where there is one (no fork of a process that may hold MuJoCo or threads), else spawn."""
     methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if "forkserver" not in methods:
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    # The server imports mmsim (numpy, MuJoCo) once; every worker forks from it ready to run.
+    ctx.set_forkserver_preload(["mmsim.runner", "mmsim.sweep"])
+    return ctx
 
 
 def _ignore_sigint() -> None:

@@ -1,0 +1,474 @@
+"""mmsim's performance on this machine: closed loop against bare physics, analytic IK against mink, sweeps.
+
+    python benchmarks/bench.py [--controller guarded|paper] [--repeats 5] [--out benchmarks/results/bench.json]
+
+Prints a table and writes JSON. Every number is the median of `--repeats` runs in this one process (the
+sweep's workers are child processes). See benchmarks/README.md for what each number means and the targets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import cProfile
+import datetime
+import io
+import json
+import math
+import os
+import platform
+import pstats
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))  # run from a checkout without installing
+
+from mmsim import kinematics as kin  # noqa: E402
+from mmsim.paths import FigureEight  # noqa: E402
+from mmsim.robot import Robot, load_scene  # noqa: E402
+from mmsim.runner import Runner  # noqa: E402
+from mmsim.scenario import Scenario  # noqa: E402
+
+DEFAULT_OUT = REPO / "benchmarks" / "results" / "bench.json"
+# Targets (benchmarks/README.md).
+TARGET_LOOP_OVER_PHYSICS = 2.0  # closed loop without recording: at most this many times bare mj_step
+TARGET_MINK_OVER_ANALYTIC = 20.0  # the analytic inverse at least this many times faster than mink
+TARGET_SWEEP_SPEEDUP_2 = 1.8  # 2 workers at least this many times the throughput of 1
+IK_STATES = 2000  # states per timing of the IK paths
+REGULAR_M = 0.05  # the IK states are this far from both singularities [m]
+SWEEP_TRIALS = 24  # whole-scenario trials, so the pool start-up (about 0.3 s) weighs as in real use
+SWEEP_TRIAL_S = 30.0  # simulated duration of one sweep trial [s]; shipped scenarios run 30-60 s
+PROFILE_TOP = 15
+
+
+def scenario(duration: float, seed: int = 0) -> Scenario:
+    """The benchmark scenario: a figure eight at the default rates (sim_dt 1 ms, ctrl_dt 10 ms), built in code."""
+    return Scenario(
+        name="bench_figure_eight",
+        source="",
+        path=FigureEight((0.6, -0.15), 2.0, 1.2, 0.95),
+        duration=duration,
+        seed=seed,
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# Environment
+
+
+def environment() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        from importlib.metadata import version
+
+        mink_version = version("mink")
+    except Exception:  # noqa: BLE001 - reported, not needed
+        mink_version = "not installed"
+    return {
+        "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "platform": platform.platform(),
+        "cpu_model": cpu,
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "mujoco": mujoco.__version__,
+        "mink": mink_version,
+        "numpy": np.__version__,
+        "load_average_at_start": os.getloadavg()[0],
+        # Threads of numpy's BLAS: each sweep worker starts its own pool of them (see README).
+        "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
+        "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),
+    }
+
+
+def pick_controller(wanted: str) -> tuple[str, str | None]:
+    """The controller to benchmark, and a note when the wanted one could not be used."""
+    if wanted != "guarded":
+        return wanted, None
+    try:
+        import mmsim.guarded  # noqa: F401
+    except ImportError as err:
+        return "paper", f"controller 'guarded' unavailable ({err}); benchmarked 'paper'"
+    return "guarded", None
+
+
+def recording_note() -> str | None:
+    """None when mmsim.recording can be imported, else the note that says why the rows are skipped."""
+    try:
+        import mmsim.recording  # noqa: F401
+    except ImportError as err:
+        return f"recording skipped: mmsim.recording unavailable ({err})"
+    return None
+
+
+def make_recorder(path: Path):
+    from mmsim.recording import make_recorder as make
+
+    return make(rrd=str(path), spawn=False, connect=None)
+
+
+# --------------------------------------------------------------------------------------------------
+# 1. Closed loop against bare physics
+
+
+def closed_loop(controller: str, ik: str, duration: float, recorder_dir: Path | None = None):
+    """One run: (wall time of `Runner.run()` [s], physics steps, the Result).
+
+    The time is the whole `run()` call (reset, loop, the recorder's end), not the runner's construction.
+    """
+    recorder = None
+    if recorder_dir is not None:
+        recorder = make_recorder(recorder_dir / f"run_{time.perf_counter_ns()}.rrd")
+    runner = Runner(scenario(duration), controller=controller, ik=ik, recorder=recorder)
+    t0 = time.perf_counter()
+    res = runner.run()
+    wall = time.perf_counter() - t0
+    if res.fault is not None:
+        raise RuntimeError(f"benchmark run faulted: {res.fault}")
+    return wall, int(res.P_step.size - 1), res
+
+
+def bare_physics(model: mujoco.MjModel, n_steps: int) -> float:
+    """Wall time of n_steps mj_step on the scene from its home keyframe, zero ctrl [s]."""
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, Robot.from_model(model).home_key)
+    data.ctrl[:] = 0.0
+    mujoco.mj_forward(model, data)
+    step = mujoco.mj_step
+    t0 = time.perf_counter()
+    for _ in range(n_steps):
+        step(model, data)
+    return time.perf_counter() - t0
+
+
+def replayed_physics(model: mujoco.MjModel, sc: Scenario, ctrl_ticks: np.ndarray) -> float:
+    """Wall time of mj_step replaying a closed-loop run's recorded commands open loop [s].
+
+    The same physics work as the closed loop (the same motion, the same contacts), without the controller
+    and the runner's per-step bookkeeping.
+    """
+    robot = Robot.from_model(model)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, robot.home_key)
+    arm_q0 = np.array(sc.start.arm_q) if sc.start.arm_q is not None else robot.arm_q(data).copy()
+    robot.set_state(data, np.array(sc.start.base_pose), arm_q0)
+    data.ctrl[:] = 0.0
+    mujoco.mj_forward(model, data)
+    act, n_sub, step = robot.actuator_id, sc.rates.steps_per_tick, mujoco.mj_step
+    t0 = time.perf_counter()
+    for ctrl in ctrl_ticks:
+        data.ctrl[act] = ctrl
+        for _ in range(n_sub):
+            step(model, data)
+    return time.perf_counter() - t0
+
+
+def bench_closed_loop(controller: str, repeats: int, duration: float, notes: list[str]) -> dict:
+    """Per-step cost of each configuration and of bare physics, interleaved round by round.
+
+    Each round times every row once, so a change in the machine's load hits all rows alike; a row's ratio
+    is the median over rounds of (row / bare mj_step) within the round.
+    """
+    sc = scenario(duration)
+    model = Runner(sc, controller=controller).model  # the scene the runner builds, same timestep
+    configs = [("analytic", False), ("mink", False), ("analytic", True)]
+    rec_note = recording_note()
+    if rec_note:
+        notes.append(rec_note)
+        configs = [c for c in configs if not c[1]]
+    _, steps, first = closed_loop(controller, "analytic", duration)  # warm-up; its commands are replayed
+    ctrl_ticks = first.ctrl
+    bare_physics(model, steps)  # warm-up of the bare loop too
+    keys = ["bare_mj_step", "replayed_mj_step"] + [f"closed_loop_{ik}" + ("_recording" if rec else "")
+                                                   for ik, rec in configs]
+    per_step = {k: [] for k in keys}  # [us]
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(repeats):
+            per_step["bare_mj_step"].append(1e6 * bare_physics(model, steps) / steps)
+            n_replay = ctrl_ticks.shape[0] * sc.rates.steps_per_tick
+            per_step["replayed_mj_step"].append(1e6 * replayed_physics(model, sc, ctrl_ticks) / n_replay)
+            for key, (ik, record) in zip(keys[2:], configs):
+                wall, n, _ = closed_loop(controller, ik, duration, Path(tmp) if record else None)
+                per_step[key].append(1e6 * wall / n)
+    bare = per_step["bare_mj_step"]
+    rows = {}
+    for key in keys:
+        rows[key] = {
+            "us_per_step": statistics.median(per_step[key]),
+            "over_bare": statistics.median(x / b for x, b in zip(per_step[key], bare)),
+            "runs_us_per_step": per_step[key],
+            "steps": steps,
+        }
+    for key, (ik, record) in zip(keys[2:], configs):
+        rows[key].update(controller=controller, ik=ik, recording=record)
+    return rows
+
+
+# --------------------------------------------------------------------------------------------------
+# 2. Analytic inverse against mink, per control tick
+
+
+def ik_states(robot: Robot, n: int, rng: np.random.Generator) -> list[tuple]:
+    g = robot.geometry
+    states = []
+    while len(states) < n:
+        q = rng.uniform(g.q_min, g.q_max)
+        if min(kin.singularity_measures(g, q)) <= REGULAR_M:
+            continue
+        base = rng.uniform([-5.0, -5.0, -math.pi], [5.0, 5.0, math.pi])
+        states.append((base, q, rng.uniform(-0.3, 0.3, 3), float(rng.uniform(-0.5, 0.5)),
+                       float(rng.uniform(-0.8, 0.8))))
+    return states
+
+
+def bench_ik(repeats: int, dt: float) -> dict:
+    from mmsim.mink_ik import MinkArmIK
+
+    model = load_scene()
+    robot = Robot.from_model(model)
+    g = robot.geometry
+    mink_ik = MinkArmIK(model, robot)
+    states = ik_states(robot, IK_STATES, np.random.default_rng(0))
+    out = np.empty(3)
+    analytic_f, mink_f = kin.arm_joint_velocities, mink_ik.solve
+
+    def time_analytic() -> float:
+        t0 = time.perf_counter()
+        for base, q, r_dot, v, w in states:
+            analytic_f(g, base[2], q, r_dot, v, w, out)
+        return (time.perf_counter() - t0) / len(states)
+
+    def time_mink() -> float:
+        t0 = time.perf_counter()
+        for base, q, r_dot, v, w in states:
+            mink_f(base, q, r_dot, v, w, dt, out)
+        return (time.perf_counter() - t0) / len(states)
+
+    time_analytic(), time_mink()  # warm-up
+    rounds = [(time_analytic(), time_mink()) for _ in range(repeats)]  # interleaved, as the closed loop
+    a = statistics.median(r[0] for r in rounds)
+    m = statistics.median(r[1] for r in rounds)
+    ratio = statistics.median(r[1] / r[0] for r in rounds)
+    # Agreement on the same states, for the record.
+    worst = 0.0
+    ref = np.empty(3)
+    for base, q, r_dot, v, w in states[:500]:
+        analytic_f(g, base[2], q, r_dot, v, w, ref)
+        mink_f(base, q, r_dot, v, w, dt, out)
+        worst = max(worst, float(np.linalg.norm(out - ref) / np.linalg.norm(ref)))
+    return {"analytic_us": 1e6 * a, "mink_us": 1e6 * m, "mink_over_analytic": ratio,
+            "states": len(states), "worst_relative_difference": worst,
+            "note": "relative difference includes states where a velocity or joint limit binds in mink"}
+
+
+# --------------------------------------------------------------------------------------------------
+# 3. Sweep throughput against workers
+
+
+def _trial(args: tuple[str, int, float]) -> float:
+    controller, seed, duration = args
+    res = Runner(scenario(duration, seed=seed), controller=controller).run()
+    return res.wall_time_s
+
+
+def _warm(_: int) -> int:
+    time.sleep(0.2)  # every worker starts and takes one of these before the timing begins
+    return os.getpid()
+
+
+def _local_pool_wall(trials: list[tuple[str, int, float]], workers: int) -> float:
+    """Wall time of the trials in a warm ProcessPoolExecutor: the workers are started before the clock."""
+    with cf.ProcessPoolExecutor(max_workers=workers) as pool:
+        list(pool.map(_warm, range(workers)))
+        t0 = time.perf_counter()
+        list(pool.map(_trial, trials))
+        return time.perf_counter() - t0
+
+
+def _sweep_rows(walls: dict[int, list[float]]) -> dict:
+    rows: dict = {}
+    for workers in (1, 2):
+        wall = statistics.median(walls[workers])
+        rows[f"workers_{workers}"] = {"wall_s": wall, "trials_per_s": SWEEP_TRIALS / wall,
+                                      "runs_wall_s": walls[workers]}
+    rows["speedup_2_over_1"] = statistics.median(a / b for a, b in zip(walls[1], walls[2]))
+    return rows
+
+
+def bench_sweep(controller: str, repeats: int, notes: list[str]) -> dict:
+    """Trials per second at 1 and 2 workers; rounds alternate 1 and 2 so a change in load hits both alike.
+
+    With `mmsim.sweep.run_trials` the clock covers the whole call, pool start included (what a user of
+    `mmsim sweep` waits for); the local warm pool is timed as well, as the scaling without the start-up.
+    """
+    local_trials = [(controller, seed, SWEEP_TRIAL_S) for seed in range(SWEEP_TRIALS)]
+    try:
+        from mmsim.sweep import draw_trials, run_trials
+    except ImportError:
+        run_trials = None
+        notes.append("sweep: mmsim.sweep.run_trials does not exist; timed "
+                     f"{SWEEP_TRIALS} Runner runs in a local ProcessPoolExecutor instead")
+
+    result: dict = {"trials": SWEEP_TRIALS, "trial_sim_s": SWEEP_TRIAL_S}
+    if run_trials is not None:
+        sc = scenario(SWEEP_TRIAL_S)
+        trials = draw_trials(sc, SWEEP_TRIALS, seed=0)
+        walls: dict[int, list[float]] = {1: [], 2: []}
+        for _ in range(repeats):
+            for workers in (1, 2):
+                t0 = time.perf_counter()
+                run_trials(sc, trials, controller=controller, duration=SWEEP_TRIAL_S, workers=workers)
+                walls[workers].append(time.perf_counter() - t0)
+        result["run_trials"] = _sweep_rows(walls)
+    walls = {1: [], 2: []}
+    for _ in range(repeats):
+        for workers in (1, 2):
+            walls[workers].append(_local_pool_wall(local_trials, workers))
+    result["local_pool"] = _sweep_rows(walls)
+    result["via"] = "mmsim.sweep.run_trials" if run_trials is not None else "local_pool"
+    # The target is judged on what `mmsim sweep` does when it exists.
+    result["speedup_2_over_1"] = result["run_trials" if run_trials is not None else "local_pool"]["speedup_2_over_1"]
+    return result
+
+
+# --------------------------------------------------------------------------------------------------
+# 4. Profile of the closed loop
+
+
+def profile_closed_loop(controller: str, duration: float) -> list[dict]:
+    runner = Runner(scenario(duration), controller=controller, ik="analytic")
+    prof = cProfile.Profile()
+    prof.enable()
+    runner.run()
+    prof.disable()
+    stats = pstats.Stats(prof, stream=io.StringIO())
+    total = sum(v[2] for v in stats.stats.values())  # tottime summed
+    rows = []
+    for (file, line, func), (cc, nc, tt, ct, _) in sorted(stats.stats.items(), key=lambda kv: -kv[1][2])[:PROFILE_TOP]:
+        where = f"{Path(file).name}:{line}" if line else file
+        rows.append({"function": f"{where}({func})", "ncalls": nc, "tottime_s": tt, "cumtime_s": ct,
+                     "share_of_total": tt / total if total else math.nan})
+    return rows
+
+
+# --------------------------------------------------------------------------------------------------
+# Report
+
+
+def targets(loop: dict, ik: dict, sweep: dict) -> list[dict]:
+    ratio_loop = loop["closed_loop_analytic"]["over_bare"]
+    return [
+        {"target": f"closed loop (no recording) <= {TARGET_LOOP_OVER_PHYSICS:g}x bare mj_step",
+         "ratio": ratio_loop, "met": ratio_loop <= TARGET_LOOP_OVER_PHYSICS},
+        {"target": f"analytic IK >= {TARGET_MINK_OVER_ANALYTIC:g}x faster than mink",
+         "ratio": ik["mink_over_analytic"], "met": ik["mink_over_analytic"] >= TARGET_MINK_OVER_ANALYTIC},
+        {"target": f"sweep ({sweep['via']}) on 2 workers >= {TARGET_SWEEP_SPEEDUP_2:g}x one worker",
+         "ratio": sweep["speedup_2_over_1"], "met": sweep["speedup_2_over_1"] >= TARGET_SWEEP_SPEEDUP_2},
+    ]
+
+
+def table(report: dict) -> str:
+    env, loop, ik, sweep = report["environment"], report["closed_loop"], report["ik"], report["sweep"]
+    lines = [
+        f"mmsim benchmark  {env['date_utc']}",
+        f"{env['cpu_model']} ({env['cpu_count']} CPUs), {env['platform']}",
+        f"python {env['python']}, mujoco {env['mujoco']}, mink {env['mink']}, numpy {env['numpy']}",
+        f"OPENBLAS_NUM_THREADS={env['OPENBLAS_NUM_THREADS']}, OMP_NUM_THREADS={env['OMP_NUM_THREADS']}; "
+        f"1-min load average: {env['load_average_at_start']:.2f} at start, "
+        f"{env.get('load_average_at_end', math.nan):.2f} at end (other work on the machine skews the numbers)",
+        f"median of {report['repeats']} runs; closed loop: {report['duration_s']:g} s simulated, "
+        f"controller {report['controller']}, sim_dt 1 ms, ctrl_dt 10 ms",
+        "",
+        f"{'quantity':<44}{'median':>12}  {'unit':<10}{'ratio':>10}",
+    ]
+    for key in ("bare_mj_step", "replayed_mj_step", "closed_loop_analytic", "closed_loop_mink", "closed_loop_analytic_recording"):
+        if key in loop:
+            row = loop[key]
+            lines.append(f"{key:<44}{row['us_per_step']:>12.2f}  {'us/step':<10}{row['over_bare']:>9.2f}x")
+    lines.append(f"{'ik_analytic (arm_joint_velocities, out=)':<44}{ik['analytic_us']:>12.2f}  {'us/tick':<10}")
+    lines.append(f"{'ik_mink (MinkArmIK.solve)':<44}{ik['mink_us']:>12.2f}  {'us/tick':<10}"
+                 f"{ik['mink_over_analytic']:>9.1f}x")
+    for how in ("run_trials", "local_pool"):
+        if how not in sweep:
+            continue
+        for w in (1, 2):
+            row = sweep[how][f"workers_{w}"]
+            ratio = f"{sweep[how]['speedup_2_over_1']:>9.2f}x" if w == 2 else ""
+            label = f"sweep {how}, {w} worker(s), {sweep['trials']} trials"
+            lines.append(f"{label:<44}{row['trials_per_s']:>12.2f}  {'trials/s':<10}{ratio}")
+    lines += ["", "targets:"]
+    for t in report["targets"]:
+        lines.append(f"  [{'met' if t['met'] else 'MISSED':>6}] {t['target']}: {t['ratio']:.2f}x")
+    if report["notes"]:
+        lines += ["", "notes:"] + [f"  - {n}" for n in report["notes"]]
+    if report.get("profile"):
+        lines += ["", f"profile of one closed-loop run (top {PROFILE_TOP} by own time):",
+                  f"  {'tottime s':>9} {'share':>6} {'ncalls':>8}  function"]
+        for r in report["profile"]:
+            lines.append(f"  {r['tottime_s']:>9.3f} {100 * r['share_of_total']:>5.1f}% {r['ncalls']:>8}  {r['function']}")
+    return "\n".join(lines)
+
+
+def write_json(path: Path, report: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(report, indent=2) + "\n")
+    os.replace(tmp, path)  # atomic: a reader never sees half a file
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--controller", choices=("guarded", "paper"), default="guarded",
+                    help="controller of the closed loop (guarded falls back to paper, with a note, if missing)")
+    ap.add_argument("--repeats", type=int, default=5, help="runs per number; the median is reported")
+    ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds of each closed-loop run")
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON output")
+    ap.add_argument("--no-profile", action="store_true", help="skip the cProfile of the closed loop")
+    args = ap.parse_args(argv)
+
+    env = environment()
+    notes: list[str] = []
+    controller, note = pick_controller(args.controller)
+    if note:
+        notes.append(note)
+    t0 = time.perf_counter()
+    loop = bench_closed_loop(controller, args.repeats, args.duration, notes)
+    ik = bench_ik(args.repeats, dt=scenario(1.0).rates.ctrl_dt)
+    sweep = bench_sweep(controller, args.repeats, notes)
+    profile = [] if args.no_profile else profile_closed_loop(controller, args.duration)
+    report = {
+        "environment": env,
+        "controller": controller,
+        "repeats": args.repeats,
+        "duration_s": args.duration,
+        "closed_loop": loop,
+        "ik": ik,
+        "sweep": sweep,
+        "profile": profile,
+        "notes": notes,
+    }
+    report["targets"] = targets(loop, ik, sweep)
+    report["bench_wall_s"] = time.perf_counter() - t0
+    report["environment"]["load_average_at_end"] = os.getloadavg()[0]
+    write_json(args.out, report)
+    print(table(report))
+    print(f"\nwrote {args.out} ({report['bench_wall_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
