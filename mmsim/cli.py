@@ -14,6 +14,8 @@ import signal
 import sys
 from pathlib import Path
 
+from mmsim.terminal import ProgressLine, bar_of
+
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_FAULT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 
@@ -79,34 +81,26 @@ def _build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _positive_float(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(x) or x <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return x
+def _number(kind: type, minimum: float, inclusive: bool):
+    """An argparse type: a finite `kind` (int or float) above `minimum` (or equal, when inclusive)."""
+    word = "a whole number" if kind is int else "a number"
+    bound = f">= {minimum:g}" if inclusive else f"> {minimum:g}"
+
+    def parse(text: str):
+        try:
+            x = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not {word}: {text!r}") from None
+        if not math.isfinite(x) or x < minimum or (x == minimum and not inclusive):
+            raise argparse.ArgumentTypeError(f"must be {bound}, got {text!r}")
+        return x
+
+    return parse
 
 
-def _positive_int(text: str) -> int:
-    try:
-        x = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if x <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-    return x
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        x = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if x < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return x
+_positive_float = _number(float, 0.0, inclusive=False)
+_positive_int = _number(int, 0, inclusive=False)
+_nonneg_int = _number(int, 0, inclusive=True)
 
 
 class _BadOutput(Exception):
@@ -134,27 +128,6 @@ def _sigterm_as_interrupt() -> None:
         signal.signal(signal.SIGTERM, handler)
     except ValueError:  # not the main thread
         pass
-
-
-class _ProgressBar:
-    """A one-line progress bar on an interactive terminal; nothing in a log."""
-
-    def __init__(self, stream=sys.stderr):
-        self.stream = stream
-        self.enabled = stream.isatty()
-
-    def __call__(self, t: float, duration: float) -> None:
-        if not self.enabled:
-            return
-        frac = min(1.0, t / duration) if duration > 0 else 1.0
-        n = int(30 * frac)
-        self.stream.write(f"\r[{'#' * n}{'.' * (30 - n)}] {t:6.1f} / {duration:.1f} s")
-        self.stream.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            self.stream.write("\r" + " " * 60 + "\r")
-            self.stream.flush()
 
 
 def _human_summary(summary: dict, scenario_name: str) -> str:
@@ -201,7 +174,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             recorder = make_recorder(rrd=args.rrd, spawn=args.spawn, connect=args.connect)
         except MmsimError as err:  # an output that cannot be opened is bad input
             raise _BadOutput(str(err)) from None
-    bar = _ProgressBar() if not args.quiet else None
+    bar = ProgressLine(lambda t, total: f"{bar_of(t / total if total > 0 else 1.0)} {t:6.1f} / {total:.1f} s")
+    bar = None if args.quiet else bar
     _sigterm_as_interrupt()
     runner = Runner(scenario, controller=args.controller, ik=args.ik, recorder=recorder, progress=bar)
     try:

@@ -25,8 +25,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from mmsim.errors import MmsimError
-from mmsim.scenario import (ActuatorWeakness, BaseHold, Disturbance, Obstacle, OdometryNoise, Push, Scenario,
-                            Sweep)
+from mmsim.scenario import ActuatorWeakness, BaseHold, Disturbance, Obstacle, OdometryNoise, Push, Scenario, Sweep
+from mmsim.terminal import ProgressLine
 
 MIN_WINDOW_S = 0.1  # [s] a scaled disturbance window is never shorter than this
 SEED_BOUND = 2**31  # trial run seeds are drawn from [0, SEED_BOUND)
@@ -314,23 +314,6 @@ def format_table(rows: Sequence[dict]) -> list[str]:
     return [f"the {WORST_SHOWN} worst of {len(rows)} trials:", HEADER] + [_line(r) for r in worst[:WORST_SHOWN]]
 
 
-class _ProgressLine:
-    """`trials done / total` on an interactive terminal; nothing in a log."""
-
-    def __init__(self, stream=sys.stderr):
-        self.stream, self.enabled = stream, stream.isatty()
-
-    def __call__(self, done: int, total: int) -> None:
-        if self.enabled:
-            self.stream.write(f"\rsweep: {done} / {total} trials")
-            self.stream.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            self.stream.write("\r" + " " * 40 + "\r")
-            self.stream.flush()
-
-
 def run_sweep_cli(args: argparse.Namespace) -> int:
     """`mmsim sweep`: draw, run, print the table, write --out; returns the exit status."""
     from mmsim.result import write_json_atomic
@@ -341,7 +324,7 @@ def run_sweep_cli(args: argparse.Namespace) -> int:
         sys.stderr.write(f"mmsim: note: {args.scenario} declares no [sweep] ranges; the trials differ only "
                          "in their noise seed\n")
     trials = draw_trials(scenario, args.trials, args.seed)
-    bar = _ProgressLine()
+    bar = ProgressLine(lambda done, total: f"sweep: {done:.0f} / {total:.0f} trials")
     wall0 = time.perf_counter()
     try:
         rows = run_trials(scenario, trials, controller=args.controller, ik=args.ik, workers=args.workers,
