@@ -95,6 +95,26 @@ class Result:
         sim = float(self.t_step[-1]) if self.t_step.size else 0.0
         return sim / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
+    def _figure4(self) -> dict:
+        """The paper's Figure 4 bottom panel in numbers: the projected distances against their bounds [m]."""
+        tm = self.telemetry
+        if not self.t.size:
+            return {}
+        proj = self.projected_distance()
+        lo, hi = self.projected_bounds()
+        ok = np.isfinite(lo) & np.isfinite(hi)
+        rho_r = tm["rho_r"]
+        return {
+            "projected_distance_min_m": float(np.min(proj)),
+            "projected_distance_max_m": float(np.max(proj)),
+            "projected_min_margin_m": float(np.min(np.minimum(proj[ok] - lo[ok], hi[ok] - proj[ok])))
+            if ok.any() else math.nan,
+            "rho_r_min_m": _min(rho_r),
+            "rho_r_max_m": _max(rho_r),
+            "R_min_m": float(tm["R_min"][0]),
+            "R_max_m": float(tm["R_max"][0]),
+        }
+
     def summary(self) -> dict:
         tm = self.telemetry
         sim_time = float(self.t_step[-1]) if self.t_step.size else 0.0
@@ -125,6 +145,7 @@ class Result:
                 "max_rho_r_m": _max(tm["rho_r"]),
                 "min_rho_r_m": _min(tm["rho_r"]),
             },
+            "figure4": self._figure4(),
             "progress": {
                 "fraction": self.progress_fraction,
                 "completed": self.completed,

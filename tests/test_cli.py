@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from rerun.chunk import RrdReader
+
 from mmsim.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -138,3 +140,37 @@ def test_no_progress_bar_in_a_log(tmp_path):
     assert proc.returncode == 1  # the path is not completed in 3 s
     assert "\r" not in proc.stderr and "#" not in proc.stderr
     assert "line [guarded, ik analytic]" in proc.stdout
+
+
+def test_interrupt_finishes_the_recording_and_the_summary_then_exits_130(tmp_path):
+    """SIGINT (Ctrl-C) and SIGTERM mid-run: status 130, the summary says so, the .rrd is valid and holds
+    the frames logged up to the interruption."""
+    import signal
+    import time
+
+    long = tmp_path / "long.toml"
+    long.write_text("duration = 400.0\n[path]\ntype = 'line'\nstart = [0.55, -0.15, 0.95]\nend = [60.0, -0.15, 0.95]\n")
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        rrd, summary = tmp_path / f"{sig.name}.rrd", tmp_path / f"{sig.name}.json"
+        proc = subprocess.Popen([sys.executable, "-m", "mmsim", "run", str(long), "--rrd", str(rrd),
+                                 "--summary", str(summary), "--quiet"], cwd=ROOT,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 60
+        while not rrd.exists() and time.monotonic() < deadline:  # the recording has started
+            time.sleep(0.05)
+        time.sleep(1.0)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 130, err
+        assert "interrupted at t =" in err
+        s = json.loads(summary.read_text())
+        assert s["interrupted"] is True and 0.0 < s["sim_time_s"] < 400.0
+        last = 0.0  # the last frame in the file [s of sim_time]
+        for chunk in RrdReader(str(rrd)).stream().collect().stream():
+            batch = chunk.to_record_batch()
+            if not chunk.is_static and "sim_time" in batch.schema.names:
+                last = max([last] + [t.total_seconds() for t in batch.column("sim_time").to_pylist()])
+        assert s["sim_time_s"] - 1.0 < last <= s["sim_time_s"]
+        verify = subprocess.run([str(Path(sys.executable).parent / "rerun"), "rrd", "verify", str(rrd)],
+                                capture_output=True, text=True)
+        assert verify.returncode == 0, verify.stderr
