@@ -96,7 +96,8 @@ def plot_result(result: Result, scenario: Scenario, out_png: str, dpi: int = 100
     a5.plot(t, tm["omega_B"], label="omega_B [rad/s]")
     a5.set(xlabel="t [s]", title="base commands")
     for a in axes:
-        for d in scenario.disturbances:
+        timed_obstacles = [ob for ob in scenario.obstacles if ob.start > 0.0 or math.isfinite(ob.end)]
+        for d in (*scenario.disturbances, *timed_obstacles):
             a.axvspan(d.start, min(d.end, t[-1] if t.size else d.end), color="orange", alpha=0.12, lw=0)
         if not math.isnan(result.completed_at):
             a.axvline(result.completed_at, color="0.3", lw=0.8, ls=":")

@@ -11,8 +11,8 @@ What is logged, on the timeline `sim_time` (duration, seconds of simulated time)
   the time series `plots/<panel>` laid out like the paper's Figure 4 (`PANELS`);
 - disturbance windows as `events/disturbances` text entries and 0/1 series.
 
-Positions are read from MjData (bodies, sites, the workspace sensor) as the runner leaves it at the log call:
-today the last physics step's kinematics, i.e. of t - sim_dt, as `Result.wrist` and `Result.P_step` are. Frames are buffered and sent with `send_columns` (about
+Positions are read from MjData (bodies, sites, the workspace sensor) at the log call, which the runner makes
+after the first physics step of the tick, when the kinematics describe the state at t (as `Result.wrist`). Frames are buffered and sent with `send_columns` (about
 20x cheaper than `rr.log` per frame) every `SEND_PERIOD_S` of wall time or `batch_frames` frames, each batch
 waited for until written; `end()` sends the rest and writes the file's footer. A run that is interrupted or
 fails (the runner calls `end()`; at interpreter exit it is called if nobody did) leaves a valid file holding
@@ -49,7 +49,8 @@ VISUAL_GROUP = 2  # Menagerie convention: visual geoms in group 2, collision geo
 BATCH_FRAMES = 1000
 SEND_PERIOD_S = 0.25
 PATH_SAMPLES = 500
-DISTURBANCE_KINDS = ("base_hold", "odometry_noise", "push", "actuator_weakness")  # DisturbanceSchedule.active
+# The names DisturbanceSchedule.active() reports (an obstacle only while its window lasts).
+DISTURBANCE_KINDS = ("base_hold", "odometry_noise", "push", "actuator_weakness", "obstacle")
 TRAILS = ("wrist", "base", "gripper_reference", "base_reference")
 # Time-series panels: entity -> series. The first three (with "separation") are the paper's Figure 4.
 PANELS = {
@@ -244,7 +245,8 @@ class RerunRecorder:
         self._wrist, self._base, self._rel = np.zeros((B, 3)), np.zeros((B, 3)), np.zeros((B, 3))
         self._dist = np.zeros((B, len(DISTURBANCE_KINDS)))
         self._active = (False,) * len(DISTURBANCE_KINDS)
-        self._disturbed = bool(sc.disturbances)  # else the flags stay 0 and active() need not be asked
+        # Else the flags stay 0 and active() need not be asked.
+        self._disturbed = bool(sc.disturbances) or any(ob.start > 0.0 or math.isfinite(ob.end) for ob in sc.obstacles)
         self._trail_end: dict[str, np.ndarray] = {}  # last point of each trail, where its next segment starts
         self._P_bounds = (sc.workspace.P_min, sc.workspace.P_max)
         self._r_singular = kin.shoulder_singularity_radius(rb.geometry)
