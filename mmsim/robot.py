@@ -32,8 +32,8 @@ DH_ALPHA_RAD = (math.pi / 2, 0.0, -math.pi / 2, math.pi / 2, -math.pi / 2)
 
 def model_dir() -> Path:
     """The folder holding xr4000_puma560.xml and scene.xml (installed package data or the repository)."""
-    try:
-        folder = Path(str(resources.files("mmsim.data.models"))) / "xr4000_puma560"
+    try:  # joinpath: mmsim.data.models is a namespace package, whose files() is not itself a path
+        folder = Path(str(resources.files("mmsim.data.models").joinpath("xr4000_puma560")))
         if (folder / "scene.xml").is_file():
             return folder
     except ModuleNotFoundError:
