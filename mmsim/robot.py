@@ -47,10 +47,13 @@ def scene_path() -> Path:
 
 def load_scene(edit: Callable[[mujoco.MjSpec], None] | None = None) -> mujoco.MjModel:
     """Compile scene.xml, after `edit` (for example adding a scenario's obstacles) has changed its spec."""
-    spec = mujoco.MjSpec.from_file(str(scene_path()))
-    if edit is not None:
-        edit(spec)
-    return spec.compile()
+    try:
+        spec = mujoco.MjSpec.from_file(str(scene_path()))
+        if edit is not None:
+            edit(spec)
+        return spec.compile()
+    except ValueError as err:  # MuJoCo's parse and compile errors
+        raise ModelError(f"{scene_path()}: {' '.join(str(err).split())}") from None
 
 
 def _id(model: mujoco.MjModel, obj: mujoco.mjtObj, name: str, kind: str) -> int:
