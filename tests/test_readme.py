@@ -15,3 +15,12 @@ def test_ci_runs_the_readme_test_command():
     test_command = [c for c in readme if "pytest" in c]
     assert len(test_command) == 1
     assert test_command[0] in (ROOT / ".ci" / "run").read_text().splitlines()
+
+
+def test_readme_main_job_runs_a_shipped_scenario_to_an_rrd():
+    readme = _commands((ROOT / "README.md").read_text())
+    main_job = [c for c in readme if "mmsim run" in c]
+    assert len(main_job) == 1 and readme.index(main_job[0]) == 0  # the README opens with it
+    words = main_job[0].split()
+    scenario = words[words.index("run") + 1]
+    assert (ROOT / scenario).is_file() and words[words.index("--rrd") + 1].endswith(".rrd")
