@@ -217,3 +217,25 @@ def test_paper_special_case_position(robot, rng):
         f_S = g.d4 * math.sin(a2 + a3) + g.a2 * math.sin(a2)
         expected = [math.cos(a1) * f_C, math.sin(a1) * f_C, -f_S]
         np.testing.assert_allclose(kin.wrist_in_shoulder(g, q), expected, atol=1e-12)
+
+
+def test_named_poses_of_the_joint_convention(robot):
+    """NOTES section 1: qz has the upper arm horizontal and the forearm up; qr = (0, 90, -90, 0, 0, 0) deg
+    is the arm straight up (the wrist above the shoulder but for the a3 and d3 offsets)."""
+    g = robot.geometry
+    qz = np.zeros(6)
+    elbow_rel = np.array([g.a2, 0.0, 0.0])  # DH frame 2's origin at qz, from the shoulder
+    wrist = kin.wrist_in_shoulder(g, qz)
+    np.testing.assert_allclose(wrist[[0, 2]], [g.a2 + g.a3, g.d4], atol=1e-12)  # forearm straight up from the elbow
+    assert wrist[2] - elbow_rel[2] == pytest.approx(g.d4)
+    qr = np.radians([0.0, 90.0, -90.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(kin.wrist_in_shoulder(g, qr), [g.a3, -g.d3, g.a2 + g.d4], atol=1e-12)
+
+
+def test_horizontal_distance_is_never_below_d3(robot, rng):
+    g = robot.geometry
+    for q in random_arm_q(rng, robot, N_CONFIGS):
+        p = kin.wrist_in_shoulder(g, q)
+        rho = kin.singularity_measures(g, q)[0]
+        assert math.hypot(p[0], p[1]) == pytest.approx(math.hypot(rho, g.d3), abs=1e-12)
+        assert math.hypot(p[0], p[1]) >= g.d3 - 1e-12
