@@ -119,7 +119,7 @@ class PaperController:
     # ------------------------------------------------------------------------------------------
     def step(self, base_pose: np.ndarray, arm_q: np.ndarray, ctrl_out: np.ndarray) -> None:
         """One control tick: measured base pose (x, y, theta) and arm angles in, 9 actuator commands out."""
-        g = gains = self.gains
+        gains = self.gains
         tm = self.telemetry
         geom = self.geometry
         x_B, y_B, theta_B = float(base_pose[0]), float(base_pose[1]), float(base_pose[2])
@@ -133,8 +133,7 @@ class PaperController:
         # Gripper reference and its path derivative.
         pe = self._path_eval
         self.path.eval_into(self.s_A, pe)
-        x_Ad, y_Ad, z_Ad = pe[0, 0], pe[0, 1], pe[0, 2]
-        dpA, dqA = pe[1, 0], pe[1, 1]
+        (x_Ad, y_Ad, z_Ad), (dpA, dqA, _), _ = pe.tolist()  # as Python floats
         speed_A = math.hypot(dpA, dqA)
         rho_A = math.hypot(x_Ad - x_A, y_Ad - y_A)
         rho_B = math.hypot(self.x_Bd - x_B, self.y_Bd - y_B)
@@ -145,7 +144,7 @@ class PaperController:
         if rho_r > 1e-9:
             self.theta_AB = math.atan2(-dy_r, -dx_r)
         Delta_r = math.atan2(dy_r, dx_r) if rho_r > 1e-9 else self.theta_AB + math.pi
-        dpB, dqB = g.v_B0 * math.cos(self.theta_AB), g.v_B0 * math.sin(self.theta_AB)  # eq. (13)
+        dpB, dqB = gains.v_B0 * math.cos(self.theta_AB), gains.v_B0 * math.sin(self.theta_AB)  # eq. (13)
         theta_Br = self.theta_AB
         theta_Ar = math.atan2(dqA, dpA)  # corrected: atan2(q', p')
         cos_base, cos_arm = math.cos(Delta_r - theta_Br), math.cos(Delta_r - theta_Ar)
@@ -153,7 +152,7 @@ class PaperController:
         S_AB = coord.S_AB(cos_arm, rho_r, gains.R_min, gains.mu_A)
 
         s_A_dot = self._gripper_reference_rate(S_AB, rho_A, speed_A, x_B, y_B, pe)
-        v_A_along = (dpA * math.cos(self.theta_AB) + dqA * math.sin(self.theta_AB)) * s_A_dot
+        v_A_along = (dpA * dpB + dqA * dqB) / gains.v_B0 * s_A_dot  # along the base path's heading
         s_B_dot = self._base_reference_rate(S_BA, rho_B, rho_r, v_A_along)
         if self.completed_path:
             s_A_dot = s_B_dot = 0.0
@@ -195,7 +194,7 @@ class PaperController:
             ctrl_out[6 + i] = WRIST_HOLD_GAIN * (self.wrist_hold[i] - q[3 + i])
 
         # Telemetry, then advance the virtual vehicles (forward Euler over one control period).
-        rB, rA = coord.rho_r_rate_terms(g.v_B0, cos_base, s_B_dot, speed_A, cos_arm, s_A_dot)
+        rB, rA = coord.rho_r_rate_terms(gains.v_B0, cos_base, s_B_dot, speed_A, cos_arm, s_A_dot)
         qd = self._q_dot
         tm[:_N_CORE] = (
             self.s_A, self.s_B, s_A_dot, s_B_dot,
@@ -243,14 +242,29 @@ class PaperController:
         theta_Bd_dot = (dx dy_dot - dy dx_dot) / rho_B^2 (guarded by eps^2) and dtheta_B wrapped to (-pi, pi].
         """
         g = self.gains
+        dtheta_B = self._heading_error(dx, dy, rho_B, theta_B)
+        v_B = g.gamma * rho_B * math.cos(dtheta_B)
+        return v_B, g.k_B * dtheta_B + self._theta_Bd_rate(dx, dy, rho_B, theta_B, v_B, x_Bd_dot, y_Bd_dot), dtheta_B
+
+    def _heading_error(self, dx: float, dy: float, rho_B: float, theta_B: float) -> float:
+        """theta_Bd - theta_B wrapped to (-pi, pi] [rad]; theta_Bd is held while rho_B ~ 0 (undefined)."""
         if rho_B > THETA_BD_HOLD_M:
             self.theta_Bd = math.atan2(dy, dx)
-        dtheta_B = math.remainder(self.theta_Bd - theta_B, 2.0 * math.pi)
-        v_B = g.gamma * rho_B * math.cos(dtheta_B)
+        return math.remainder(self.theta_Bd - theta_B, 2.0 * math.pi)
+
+    @staticmethod
+    def _theta_Bd_rate(
+        dx: float, dy: float, rho_B: float, theta_B: float, v_B: float, x_Bd_dot: float, y_Bd_dot: float
+    ) -> float:
+        """theta_Bd_dot = (dx dy_dot - dy dx_dot) / (rho_B^2 + eps^2) [rad/s] (NOTES section 3)."""
         dx_dot = x_Bd_dot - v_B * math.cos(theta_B)
         dy_dot = y_Bd_dot - v_B * math.sin(theta_B)
-        theta_Bd_dot = (dx * dy_dot - dy * dx_dot) / (rho_B * rho_B + THETA_BD_RATE_EPS_M**2)
-        return v_B, g.k_B * dtheta_B + theta_Bd_dot, dtheta_B
+        return (dx * dy_dot - dy * dx_dot) / (rho_B * rho_B + THETA_BD_RATE_EPS_M**2)
+
+    @property
+    def gripper_reference(self) -> np.ndarray:
+        """The gripper reference point of the last tick, world frame [m]. (3,) view."""
+        return self._path_eval[0]
 
     def _filter_arm_command(
         self, r_dot: np.ndarray, x_B: float, y_B: float, x_A: float, y_A: float, z_A: float,

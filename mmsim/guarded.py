@@ -44,7 +44,7 @@ import math
 import numpy as np
 
 from mmsim import kinematics as kin
-from mmsim.controller import THETA_BD_HOLD_M, THETA_BD_RATE_EPS_M, T, BaseLimits, PaperController
+from mmsim.controller import THETA_BD_HOLD_M, T, BaseLimits, PaperController
 from mmsim.kinematics import ArmGeometry
 from mmsim.paths import Path
 from mmsim.scenario import Gains, Guard, Workspace
@@ -127,9 +127,7 @@ class GuardedController(PaperController):
         from the gripper reference, so that the arm keeps facing the gripper path (joint 1 cannot reach
         behind the base), and with the heading loop faded out as rho_B -> 0."""
         g = self.gains
-        if rho_B > THETA_BD_HOLD_M:
-            self.theta_Bd = math.atan2(dy, dx)
-        dtheta = math.remainder(self.theta_Bd - theta_B, 2.0 * math.pi)
+        dtheta = self._heading_error(dx, dy, rho_B, theta_B)
         rho_g = math.hypot(gripper_dx, gripper_dy)
         if rho_g > THETA_BD_HOLD_M and rho_B > THETA_BD_HOLD_M:
             # cosine between the way to the base reference and the way to the gripper reference
@@ -140,11 +138,9 @@ class GuardedController(PaperController):
                 self.reversing = True
         v_B = g.gamma * rho_B * math.cos(dtheta)  # negative when the reference is behind
         dtheta_B = math.remainder(dtheta + math.pi, 2.0 * math.pi) if self.reversing else dtheta
-        dx_dot = x_Bd_dot - v_B * math.cos(theta_B)
-        dy_dot = y_Bd_dot - v_B * math.sin(theta_B)
         rho2 = rho_B * rho_B
-        theta_Bd_dot = (dx * dy_dot - dy * dx_dot) / (rho2 + THETA_BD_RATE_EPS_M**2)
         fade = rho2 / (rho2 + HEADING_FADE_M**2)
+        theta_Bd_dot = self._theta_Bd_rate(dx, dy, rho_B, theta_B, v_B, x_Bd_dot, y_Bd_dot)
         return v_B, fade * (g.k_B * dtheta_B + theta_Bd_dot), dtheta_B
 
     # ------------------------------------------------------------------------------------------

@@ -239,8 +239,8 @@ class Runner:
     def _completed(self, wrist: np.ndarray) -> bool:
         if not self.controller.completed_path:
             return False
-        end = self.controller._path_eval  # the path at s_end, evaluated this tick
-        dx, dy, dz = wrist[0] - end[0, 0], wrist[1] - end[0, 1], wrist[2] - end[0, 2]
+        end = self.controller.gripper_reference  # the path at s_end, evaluated this tick
+        dx, dy, dz = wrist[0] - end[0], wrist[1] - end[1], wrist[2] - end[2]
         return math.sqrt(dx * dx + dy * dy + dz * dz) < self.scenario.completion_tolerance
 
     def _check_divergence(self, d: mujoco.MjData, t_tick: float) -> None:
