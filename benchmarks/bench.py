@@ -31,11 +31,11 @@ REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))  # run from a checkout without installing
 
-from mmsim import kinematics as kin  # noqa: E402
-from mmsim.paths import FigureEight  # noqa: E402
-from mmsim.robot import Robot, load_scene  # noqa: E402
-from mmsim.runner import Runner  # noqa: E402
-from mmsim.scenario import Scenario  # noqa: E402
+from mmsim.model import kinematics as kin
+from mmsim.paths import FigureEight
+from mmsim.model.robot import Robot, load_scene
+from mmsim.scenario.types import Scenario
+from mmsim.sim.runner import Runner
 
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "bench.json"
 # Targets (benchmarks/README.md).
@@ -77,7 +77,7 @@ def environment() -> dict:
         from importlib.metadata import version
 
         mink_version = version("mink")
-    except Exception:  # noqa: BLE001 - reported, not needed
+    except Exception:
         mink_version = "not installed"
     return {
         "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -95,28 +95,8 @@ def environment() -> dict:
     }
 
 
-def pick_controller(wanted: str) -> tuple[str, str | None]:
-    """The controller to benchmark, and a note when the wanted one could not be used."""
-    if wanted != "guarded":
-        return wanted, None
-    try:
-        import mmsim.guarded  # noqa: F401
-    except ImportError as err:
-        return "paper", f"controller 'guarded' unavailable ({err}); benchmarked 'paper'"
-    return "guarded", None
-
-
-def recording_note() -> str | None:
-    """None when mmsim.recording can be imported, else the note that says why the rows are skipped."""
-    try:
-        import mmsim.recording  # noqa: F401
-    except ImportError as err:
-        return f"recording skipped: mmsim.recording unavailable ({err})"
-    return None
-
-
 def make_recorder(path: Path):
-    from mmsim.recording import make_recorder as make
+    from mmsim.output.recording import make_recorder as make
 
     return make(rrd=str(path), spawn=False, connect=None)
 
@@ -145,9 +125,7 @@ def closed_loop(controller: str, ik: str, duration: float, recorder_dir: Path | 
 def bare_physics(model: mujoco.MjModel, n_steps: int) -> float:
     """Wall time of n_steps mj_step on the scene from its home keyframe, zero ctrl [s]."""
     data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, Robot.from_model(model).home_key)
-    data.ctrl[:] = 0.0
-    mujoco.mj_forward(model, data)
+    Robot.from_model(model).reset(data, (0.0, 0.0, 0.0))
     step = mujoco.mj_step
     t0 = time.perf_counter()
     for _ in range(n_steps):
@@ -163,11 +141,7 @@ def replayed_physics(model: mujoco.MjModel, sc: Scenario, ctrl_ticks: np.ndarray
     """
     robot = Robot.from_model(model)
     data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, robot.home_key)
-    arm_q0 = np.array(sc.start.arm_q) if sc.start.arm_q is not None else robot.arm_q(data).copy()
-    robot.set_state(data, np.array(sc.start.base_pose), arm_q0)
-    data.ctrl[:] = 0.0
-    mujoco.mj_forward(model, data)
+    robot.reset(data, sc.start.base_pose, sc.start.arm_q)
     act, n_sub, step = robot.actuator_id, sc.rates.steps_per_tick, mujoco.mj_step
     t0 = time.perf_counter()
     for ctrl in ctrl_ticks:
@@ -186,10 +160,6 @@ def bench_closed_loop(controller: str, repeats: int, duration: float, notes: lis
     sc = scenario(duration)
     model = Runner(sc, controller=controller).model  # the scene the runner builds, same timestep
     configs = [("analytic", False), ("mink", False), ("analytic", True)]
-    rec_note = recording_note()
-    if rec_note:
-        notes.append(rec_note)
-        configs = [c for c in configs if not c[1]]
     _, steps, first = closed_loop(controller, "analytic", duration)  # warm-up; its commands are replayed
     ctrl_ticks = first.ctrl
     bare_physics(model, steps)  # warm-up of the bare loop too
@@ -236,7 +206,7 @@ def ik_states(robot: Robot, n: int, rng: np.random.Generator) -> list[tuple]:
 
 
 def bench_ik(repeats: int, dt: float) -> dict:
-    from mmsim.mink_ik import MinkArmIK
+    from mmsim.control.ik_mink import MinkArmIK
 
     model = load_scene()
     robot = Robot.from_model(model)
@@ -316,32 +286,26 @@ def bench_sweep(controller: str, repeats: int, notes: list[str]) -> dict:
     `mmsim sweep` waits for); the local warm pool is timed as well, as the scaling without the start-up.
     """
     local_trials = [(controller, seed, SWEEP_TRIAL_S) for seed in range(SWEEP_TRIALS)]
-    try:
-        from mmsim.sweep import draw_trials, run_trials
-    except ImportError:
-        run_trials = None
-        notes.append("sweep: mmsim.sweep.run_trials does not exist; timed "
-                     f"{SWEEP_TRIALS} Runner runs in a local ProcessPoolExecutor instead")
+    from mmsim.sweep import draw_trials, run_trials
 
     result: dict = {"trials": SWEEP_TRIALS, "trial_sim_s": SWEEP_TRIAL_S}
-    if run_trials is not None:
-        sc = scenario(SWEEP_TRIAL_S)
-        trials = draw_trials(sc, SWEEP_TRIALS, seed=0)
-        walls: dict[int, list[float]] = {1: [], 2: []}
-        for _ in range(repeats):
-            for workers in (1, 2):
-                t0 = time.perf_counter()
-                run_trials(sc, trials, controller=controller, duration=SWEEP_TRIAL_S, workers=workers)
-                walls[workers].append(time.perf_counter() - t0)
-        result["run_trials"] = _sweep_rows(walls)
+    sc = scenario(SWEEP_TRIAL_S)
+    trials = draw_trials(sc, SWEEP_TRIALS, seed=0)
+    walls: dict[int, list[float]] = {1: [], 2: []}
+    for _ in range(repeats):
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            run_trials(sc, trials, controller=controller, duration=SWEEP_TRIAL_S, workers=workers)
+            walls[workers].append(time.perf_counter() - t0)
+    result["run_trials"] = _sweep_rows(walls)
     walls = {1: [], 2: []}
     for _ in range(repeats):
         for workers in (1, 2):
             walls[workers].append(_local_pool_wall(local_trials, workers))
     result["local_pool"] = _sweep_rows(walls)
-    result["via"] = "mmsim.sweep.run_trials" if run_trials is not None else "local_pool"
+    result["via"] = "mmsim.sweep.run_trials"
     # The target is judged on what `mmsim sweep` does when it exists.
-    result["speedup_2_over_1"] = result["run_trials" if run_trials is not None else "local_pool"]["speedup_2_over_1"]
+    result["speedup_2_over_1"] = result["run_trials"]["speedup_2_over_1"]
     return result
 
 
@@ -442,9 +406,7 @@ def main(argv: list[str] | None = None) -> int:
 
     env = environment()
     notes: list[str] = []
-    controller, note = pick_controller(args.controller)
-    if note:
-        notes.append(note)
+    controller = args.controller
     t0 = time.perf_counter()
     loop = bench_closed_loop(controller, args.repeats, args.duration, notes)
     ik = bench_ik(args.repeats, dt=scenario(1.0).rates.ctrl_dt)

@@ -27,11 +27,12 @@ REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))  # run from a checkout without installing
 
-from mmsim.paths import Line  # noqa: E402
-from mmsim.recording import BATCH_FRAMES, PANELS, RerunRecorder  # noqa: E402
-from mmsim.result import write_json_atomic  # noqa: E402
-from mmsim.runner import Runner  # noqa: E402
-from mmsim.scenario import Scenario  # noqa: E402
+from mmsim.paths import Line
+from mmsim.output.files import write_json_atomic
+from mmsim.output.recording.blueprint import PANELS
+from mmsim.output.recording.recorder import BATCH_FRAMES, RerunRecorder
+from mmsim.scenario.types import Scenario
+from mmsim.sim.runner import Runner
 
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "recording.json"
 REPEATS = 3
@@ -53,19 +54,19 @@ class TimedRecorder(RerunRecorder):
         super().__init__(*args, **kw)
         self.own_s = time.perf_counter() - t0
 
-    def begin(self, runner) -> None:
+    def begin(self, context) -> None:
         t0 = time.perf_counter()
-        super().begin(runner)
+        super().begin(context)
         self.own_s += time.perf_counter() - t0
 
-    def log(self, runner, t: float) -> None:
+    def frame(self, frame) -> None:
         t0 = time.perf_counter()
-        super().log(runner, t)
+        super().frame(frame)
         self.own_s += time.perf_counter() - t0
 
-    def end(self, runner=None) -> None:
+    def end(self) -> None:
         t0 = time.perf_counter()
-        super().end(runner)
+        super().end()
         self.own_s += time.perf_counter() - t0
 
 

@@ -18,8 +18,8 @@ sys.path.insert(0, str(ROOT))
 
 
 def _run(args: tuple[str, str]) -> dict:
-    from mmsim.runner import Runner
-    from mmsim.scenario_file import load_scenario
+    from mmsim.scenario.loader import load_scenario
+    from mmsim.sim.runner import Runner
 
     path, controller = args
     sc = load_scenario(path)

@@ -19,6 +19,20 @@ class ScenarioError(MmsimError):
         super().__init__(f"{path}: {field}: {message}" if field else f"{path}: {message}")
 
 
+class PathError(MmsimError, ValueError):
+    """A path constructor's parameter is invalid. `parameter` names it (and `index` the element of a list
+    parameter such as waypoints), so the scenario loader can name the file's key."""
+
+    def __init__(self, parameter: str, message: str, index: int | None = None):
+        self.parameter, self.index, self.message = parameter, index, message
+        where = parameter if index is None else f"{parameter}[{index}]"
+        super().__init__(f"{where} {message}")
+
+
+class UsageError(MmsimError):
+    """A choice that does not exist or does not fit (a controller, an IK, an output); the CLI exits with 2."""
+
+
 class SimulationFault(MmsimError):
     """The physics diverged (NaN, instability warning). The CLI exits with 3."""
 

@@ -5,37 +5,32 @@ same whatever the number of trials and whichever process runs it. `apply_trial` 
 `run_trial` runs one and returns a JSON-ready row; `run_trials` runs many in worker processes (or on Ray)
 and returns the rows ordered by trial index.
 
-Exit status of `mmsim sweep`: 1 if any trial violated the workspace; otherwise 3 if any trial had a
-simulation fault; otherwise 1 if any trial did not complete its path; otherwise 0.
+Each row carries its trial's verdict (`mmsim.output.verdict`); `aggregate` gives the totals and the worst
+verdict, whose exit status is the sweep's. The command line's table is `mmsim.cli.sweep_command`.
 """
 
 from __future__ import annotations
 
-import argparse
 import concurrent.futures
 import dataclasses
 import math
 import multiprocessing
 import os
 import signal
-import sys
 import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from mmsim.errors import MmsimError
-from mmsim.scenario import ActuatorWeakness, BaseHold, Disturbance, Obstacle, OdometryNoise, Push, Scenario, Sweep
-from mmsim.terminal import ProgressLine
+from mmsim.errors import MmsimError, UsageError
+from mmsim.output.verdict import Verdict, worst
+from mmsim.scenario.types import ActuatorWeakness, Disturbance, Obstacle, OdometryNoise, Push, Scenario
 
 MIN_WINDOW_S = 0.1  # [s] a scaled disturbance window is never shorter than this
 SEED_BOUND = 2**31  # trial run seeds are drawn from [0, SEED_BOUND)
-WORST_SHOWN = 10  # trials listed when there are more than TABLE_ALL
-TABLE_ALL = 20  # up to this many trials, the table lists every one
 RAY_HINT = "pip install 'mmsim[cluster]'"
 
 Progress = Callable[[int, int], None]  # (trials done, trials in all)
-_KINDS = {BaseHold: "base_hold", Push: "push", OdometryNoise: "odometry_noise", ActuatorWeakness: "actuator_weakness"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,7 +48,7 @@ class Trial:
 
 def window_names(scenario: Scenario) -> list[str]:
     """Names of the windows in a Trial's per-window tuples, in their order."""
-    return ([f"disturbances[{i}] {_KINDS[type(d)]}" for i, d in enumerate(scenario.disturbances)]
+    return ([f"disturbances[{i}] {d.kind}" for i, d in enumerate(scenario.disturbances)]
             + [f"obstacles[{i}] {ob.name}" for i, ob in enumerate(scenario.obstacles)])
 
 
@@ -76,8 +71,7 @@ def draw_trials(scenario: Scenario, n: int, seed: int) -> list[Trial]:
         for ob in scenario.obstacles:
             s = float(rng.uniform(-sw.disturbance_shift, sw.disturbance_shift))
             k = float(rng.uniform(*sw.disturbance_duration_scale))
-            timed = ob.start > 0.0 or math.isfinite(ob.end)
-            shift.append(s if timed else None)
+            shift.append(s if ob.timed else None)
             scale.append(k if math.isfinite(ob.end) else None)
         trials.append(Trial(index, run_seed, offset, tuple(shift), tuple(scale), tuple(magnitude)))
     return trials
@@ -134,10 +128,14 @@ def apply_trial(scenario: Scenario, trial: Trial) -> Scenario:
                                obstacles=tuple(obstacles), seed=trial.seed)
 
 
+def _num(x) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
 def run_trial(scenario: Scenario, trial: Trial, controller: str = "guarded", ik: str = "analytic",
               duration: float | None = None) -> dict:
-    """Run one trial (duration [s]: None for the scenario's) and return its row for the table."""
-    from mmsim.runner import Runner
+    """Run one trial (duration [s]: None for the scenario's) and return its row (strict JSON values)."""
+    from mmsim.sim.runner import Runner
 
     sc = apply_trial(scenario, trial)
     row = {"index": trial.index, "seed": trial.seed,
@@ -145,23 +143,30 @@ def run_trial(scenario: Scenario, trial: Trial, controller: str = "guarded", ik:
            "base_dyaw_deg": math.degrees(trial.base_offset[2]),
            "window_shift_s": list(trial.window_shift), "window_scale": list(trial.window_scale),
            "magnitude_scale": list(trial.magnitude_scale),
-           "windows_s": [[w.start, w.end] for w in sc.disturbances + sc.obstacles]}
+           "windows_s": [[w.start, _num(w.end)] for w in sc.disturbances + sc.obstacles]}
     wall0 = time.perf_counter()
     try:
         summary = Runner(sc, controller=controller, ik=ik).run(duration).summary()
-    except MmsimError as err:  # a fault outside the physics loop (the runner reports those itself)
-        return {**row, "violations": 0, "min_margin_m": math.nan, "completed": False,
-                "progress_fraction": 0.0, "max_rho_A_m": math.nan, "max_rho_B_m": math.nan,
-                "sim_time_s": 0.0, "wall_time_s": time.perf_counter() - wall0,
-                "fault": f"{type(err).__name__}: {err}"}
+    except UsageError:
+        raise
+    except MmsimError as err:  # the trial could not run (its perturbed scenario is not feasible, ...)
+        reason = f"{type(err).__name__}: {err}"
+        return {**row, "verdict": Verdict("fault", reason, 0.0).as_dict(), "violations": 0, "min_margin_m": None,
+                "completed": False, "progress_fraction": 0.0, "max_rho_A_m": None, "max_rho_B_m": None,
+                "max_path_error_m": None, "sim_time_s": 0.0, "wall_time_s": time.perf_counter() - wall0}
     if summary["interrupted"]:  # Ctrl-C in this process: stop the sweep, not only this trial
         raise KeyboardInterrupt
     ws, tr, pr = summary["workspace"], summary["tracking"], summary["progress"]
-    return {**row, "violations": ws["violations"], "min_margin_m": ws["min_margin_m"],
+    return {**row, "verdict": summary["verdict"], "violations": ws["violations"], "min_margin_m": ws["min_margin_m"],
             "completed": pr["completed"], "progress_fraction": pr["fraction"],
             "max_rho_A_m": tr["max_rho_A_m"], "max_rho_B_m": tr["max_rho_B_m"],
-            "sim_time_s": summary["sim_time_s"], "wall_time_s": summary["wall_time_s"],
-            "fault": None if summary["fault"] is None else summary["fault"]["message"]}
+            "max_path_error_m": tr["max_path_error_m"],
+            "sim_time_s": summary["sim_time_s"], "wall_time_s": summary["wall_time_s"]}
+
+
+def row_verdict(row: dict) -> Verdict:
+    v = row["verdict"]
+    return Verdict(v["status"], v["reason"], v["at_s"])
 
 
 def run_trials(scenario: Scenario, trials: Sequence[Trial], *, controller: str = "guarded",
@@ -169,15 +174,16 @@ def run_trials(scenario: Scenario, trials: Sequence[Trial], *, controller: str =
                ray_address: str | None = None, progress: Progress | None = None) -> list[dict]:
     """Rows of run_trial for every trial, ordered by trial index.
 
-    workers: processes (default os.cpu_count(); 1 runs in this process). ray_address: None for local
-    processes; "" for a local Ray runtime; otherwise the address of a Ray cluster. progress(done, total)
-    is called as trials finish.
+    controller: a name or MODULE:CLASS (a file path is made absolute, so workers find it); workers:
+    processes (default os.cpu_count(); 1 runs in this process). ray_address: None for local processes;
+    "" for a local Ray runtime; otherwise the address of a Ray cluster. progress(done, total) is called as
+    trials finish. Raises UsageError for a controller or IK that does not exist.
     """
-    from mmsim.runner import CONTROLLERS, IK_MODES
+    from mmsim.control.registry import check_ik, controller_class, portable_spec
 
-    if controller not in CONTROLLERS or ik not in IK_MODES:
-        raise ValueError(f"controller must be one of {CONTROLLERS} and ik one of {IK_MODES}, "
-                         f"got {controller!r}, {ik!r}")
+    controller_class(controller)  # fail here, once, not in every worker
+    check_ik(ik)
+    controller = portable_spec(controller)
     workers = max(1, min(workers or os.cpu_count() or 1, len(trials) or 1))
     report = progress or (lambda done, total: None)
     job = (controller, ik, duration)
@@ -200,7 +206,7 @@ def _pool_context() -> multiprocessing.context.BaseContext:
         return multiprocessing.get_context("spawn")
     ctx = multiprocessing.get_context("forkserver")
     # The server imports mmsim (numpy, MuJoCo) once; every worker forks from it ready to run.
-    ctx.set_forkserver_preload(["mmsim.runner", "mmsim.sweep"])
+    ctx.set_forkserver_preload(["mmsim.sim.runner", "mmsim.sweep"])
     return ctx
 
 
@@ -259,97 +265,19 @@ def _last_line(text: str) -> str:
     return last + (" (the Ray workers need mmsim installed, or the driver's folder on their path)" if missing else "")
 
 
-# --- the command line ---------------------------------------------------------------------------
-
-
 def aggregate(rows: Sequence[dict]) -> dict:
-    """Totals over a sweep's rows (margins and tracking errors in [m]; nan-free where any is finite)."""
-    margins = [r["min_margin_m"] for r in rows if math.isfinite(r["min_margin_m"])]
-    rho_A = [r["max_rho_A_m"] for r in rows if math.isfinite(r["max_rho_A_m"])]
-    rho_B = [r["max_rho_B_m"] for r in rows if math.isfinite(r["max_rho_B_m"])]
+    """Totals over a sweep's rows (margins and tracking errors in [m], null where no trial has one) and the
+    worst verdict (the shared precedence), whose exit status is the sweep's."""
+    def finite(key):
+        return [r[key] for r in rows if r[key] is not None]
+
+    verdicts = [row_verdict(r) for r in rows]
+    counts = {status: sum(1 for v in verdicts if v.status == status) for status in ("violated", "fault", "incomplete")}
     return {"violating_trials": sum(1 for r in rows if r["violations"]),
-            "faulted_trials": sum(1 for r in rows if r["fault"]),
+            "faulted_trials": counts["fault"], "incomplete_trials": counts["incomplete"],
             "completed_trials": sum(1 for r in rows if r["completed"]),
-            "min_margin_m": min(margins, default=math.nan),
-            "worst_max_rho_A_m": max(rho_A, default=math.nan),
-            "worst_max_rho_B_m": max(rho_B, default=math.nan)}
-
-
-def exit_status(rows: Sequence[dict]) -> int:
-    """1 for a violation; else 3 for a simulation fault; else 1 for an incomplete path; else 0."""
-    if any(r["violations"] for r in rows):
-        return 1
-    if any(r["fault"] for r in rows):
-        return 3
-    return 0 if all(r["completed"] for r in rows) else 1
-
-
-def _status(row: dict) -> str:
-    if row["violations"]:
-        return "VIOLATED"
-    if row["fault"]:
-        return "FAULT"
-    return "ok" if row["completed"] else "INCOMPLETE"
-
-
-_COLUMNS = (("trial", 5), ("seed", 10), ("dx mm", 7), ("dy mm", 7), ("dyaw deg", 8), ("violations", 10),
-            ("margin mm", 9), ("path %", 6), ("sim s", 6))
-HEADER = " ".join(f"{name:>{width}s}" for name, width in _COLUMNS) + "  status"
-
-
-def _line(row: dict) -> str:
-    values = (f"{row['index']:d}", f"{row['seed']:d}", f"{1000 * row['base_dx_m']:+.1f}",
-              f"{1000 * row['base_dy_m']:+.1f}", f"{row['base_dyaw_deg']:+.1f}", f"{row['violations']:d}",
-              f"{1000 * row['min_margin_m']:.1f}", f"{100 * row['progress_fraction']:.1f}", f"{row['sim_time_s']:.1f}")
-    return " ".join(f"{v:>{w}s}" for v, (_, w) in zip(values, _COLUMNS)) + f"  {_status(row)}"
-
-
-def format_table(rows: Sequence[dict]) -> list[str]:
-    """Every trial, or, beyond TABLE_ALL of them, the WORST_SHOWN worst: violating, faulted, incomplete,
-    then by smallest margin."""
-    if len(rows) <= TABLE_ALL:
-        return [HEADER] + [_line(r) for r in rows]
-    worst = sorted(rows, key=lambda r: (-r["violations"], not r["fault"], r["completed"],
-                                        r["min_margin_m"] if math.isfinite(r["min_margin_m"]) else -math.inf))
-    return [f"the {WORST_SHOWN} worst of {len(rows)} trials:", HEADER] + [_line(r) for r in worst[:WORST_SHOWN]]
-
-
-def run_sweep_cli(args: argparse.Namespace) -> int:
-    """`mmsim sweep`: draw, run, print the table, write --out; returns the exit status."""
-    from mmsim.result import write_json_atomic
-    from mmsim.scenario_file import load_scenario, with_overrides
-
-    scenario = with_overrides(load_scenario(args.scenario), duration=args.duration)
-    if scenario.sweep == Sweep():
-        sys.stderr.write(f"mmsim: note: {args.scenario} declares no [sweep] ranges; the trials differ only "
-                         "in their noise seed\n")
-    trials = draw_trials(scenario, args.trials, args.seed)
-    bar = ProgressLine(lambda done, total: f"sweep: {done:.0f} / {total:.0f} trials")
-    wall0 = time.perf_counter()
-    try:
-        rows = run_trials(scenario, trials, controller=args.controller, ik=args.ik, workers=args.workers,
-                          ray_address=args.ray, progress=bar)
-    finally:
-        bar.close()
-    wall = time.perf_counter() - wall0
-    totals, status = aggregate(rows), exit_status(rows)
-    print("\n".join(format_table(rows)))
-    print(f"{scenario.name} [{args.controller}, ik {args.ik}], seed {args.seed}: {len(rows)} trials, "
-          f"{totals['violating_trials']} violating, {totals['faulted_trials']} faulted, "
-          f"{totals['completed_trials']} completed; min margin {1000 * totals['min_margin_m']:.1f} mm, "
-          f"worst rho_A {totals['worst_max_rho_A_m']:.3f} m, rho_B {totals['worst_max_rho_B_m']:.3f} m; "
-          f"{wall:.1f} s wall")
-    for row in [r for r in rows if r["fault"]][:WORST_SHOWN]:
-        sys.stderr.write(f"mmsim: trial {row['index']}: {row['fault']}\n")
-    if args.out:
-        sw = scenario.sweep
-        write_json_atomic(args.out, {
-            "scenario": scenario.name, "source": scenario.source, "controller": args.controller,
-            "ik": args.ik, "seed": args.seed, "n_trials": len(rows), "duration_s": scenario.duration,
-            "ray": args.ray is not None, "wall_time_s": wall, "exit_status": status,
-            "sweep": {"base_offset_xy_m": sw.base_offset_xy, "base_offset_yaw_deg": math.degrees(sw.base_offset_yaw),
-                      "disturbance_shift_s": sw.disturbance_shift,
-                      "disturbance_duration_scale": list(sw.disturbance_duration_scale),
-                      "disturbance_magnitude_scale": list(sw.disturbance_magnitude_scale)},
-            "windows": window_names(scenario), "aggregate": totals, "trials": rows})
-    return status
+            "min_margin_m": min(finite("min_margin_m"), default=None),
+            "worst_max_rho_A_m": max(finite("max_rho_A_m"), default=None),
+            "worst_max_rho_B_m": max(finite("max_rho_B_m"), default=None),
+            "worst_max_path_error_m": max(finite("max_path_error_m"), default=None),
+            "verdict": worst(verdicts).as_dict()}

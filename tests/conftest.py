@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mmsim.robot import Robot, load_scene
+from mmsim.model.robot import Robot, load_scene
 
 SEED = int(os.environ.get("MMSIM_TEST_SEED", "0"))
 

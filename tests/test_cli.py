@@ -89,8 +89,11 @@ def test_bad_scenario_exits_2_with_one_line(tmp_path, capsys, case):
 def test_missing_file_and_bad_usage_exit_2(tmp_path, capsys):
     assert main(["run", str(tmp_path / "nope.toml")]) == 2
     assert "file not found" in capsys.readouterr().err
+    assert main(["run", str(LINE), "--controller", "magic"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown controller 'magic'" in err
     with pytest.raises(SystemExit) as e:
-        main(["run", str(LINE), "--controller", "magic"])
+        main(["run", str(LINE), "--ik", "magic"])
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "invalid choice" in err
@@ -118,9 +121,9 @@ def test_check_runs_named_scenarios(capsys):
 def test_help_explains_every_flag():
     import argparse
 
-    from mmsim.cli import _build_parser
+    from mmsim.cli import build_parser
 
-    parser = _build_parser()
+    parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     assert set(sub.choices) == {"run", "check", "sweep"}
     for name, p in sub.choices.items():

@@ -1,4 +1,4 @@
-"""Tests for mmsim.controller (the paper's controller, NOTES section 3 corrections), without MuJoCo:
+"""Tests of the paper's controller (`mmsim.control.paper`, the corrections of docs/paper.md section 3):
 the base law in a kinematic unicycle simulation, the virtual vehicles' rates, and `PaperController.step`
 on synthetic states.
 
@@ -8,18 +8,22 @@ controller's tick, so what is measured is the law, not the discretisation.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from mmsim import kinematics as kin
-from mmsim.controller import WRIST_HOLD_GAIN, BaseLimits, PaperController, T
-from mmsim.guarded import GuardedController
+from mmsim.control.coordinated import WRIST_HOLD_GAIN, Errata
+from mmsim.control.guarded import GuardedController
+from mmsim.control.paper import PaperBaseLaw, PaperController
+from mmsim.model import kinematics as kin
+from mmsim.model import workspace as wsp
 from mmsim.paths import Arc, Line
-from mmsim.scenario import Gains, Guard, Start, Workspace
+from mmsim.scenario.types import Gains, Guard, Start, Workspace
 
 from conftest import random_arm_q, random_base_pose
+from support import HOME_Q, coordination, make_setup, observe, telemetry
 
 KIN_DT = 1e-3  # [s] Euler step of the kinematic simulations
 CTRL_DT = 0.01  # [s]
@@ -40,27 +44,24 @@ CORRECTED_LATE_ERROR_RAD = 1e-6
 
 
 def _controller(robot, gains: Gains | None = None, path=None, kind: str = "paper") -> PaperController:
-    gains = gains if gains is not None else Gains()
     path = path if path is not None else Line((0.55, -0.15, 0.95), (5.55, -0.15, 0.95))
-    limits = BaseLimits(v_max=float(robot.ctrl_max[0]), omega_max=float(robot.ctrl_max[2]))
-    if kind == "paper":
-        return PaperController(robot.geometry, path, gains, limits, CTRL_DT)
-    return GuardedController(robot.geometry, path, gains, limits, CTRL_DT, workspace=Workspace(), guard=Guard(),
-                             ctrl_max=robot.ctrl_max[3:6].copy())
+    cls = PaperController if kind == "paper" else GuardedController
+    return cls(make_setup(robot, path, gains=gains))
 
 
 def _simulate_base(ctl, pose, ref, T_end, ref_velocity=None, S_BA=None, heading=0.0, printed=False):
-    """Kinematic unicycle driven by ctl._base_law toward a reference point moving on a straight line.
+    """Kinematic unicycle driven by the controller's base law toward a reference point moving on a line.
 
     The reference moves at ref_velocity (x, y) [m/s], or, with S_BA given, by eq. (7) with eq. (13):
-    s_B_dot = ctl._base_reference_rate(S_BA, rho_B, ...) along `heading` at |r_B'| = v_B0.
+    s_B_dot = S_BA c_B e^{-alpha_B rho_B} along `heading` at |r_B'| = v_B0.
     printed: omega_B = k_B dtheta + theta_Bd (Algorithm 3.1 as printed). No speed or acceleration limits.
     Returns columns t, dtheta_B (measured: atan2 to the reference minus the heading), rho_B, v_B.
     """
     g = ctl.gains
+    law = PaperBaseLaw(g, Errata(heading_law=True)) if printed else ctl.base_law
     x, y, th = pose
     xr, yr = ref
-    ctl.theta_Bd = th
+    law.reset(th)
     out = np.empty((round(T_end / KIN_DT), 4))
     for k in range(out.shape[0]):
         dx, dy = xr - x, yr - y
@@ -68,11 +69,9 @@ def _simulate_base(ctl, pose, ref, T_end, ref_velocity=None, S_BA=None, heading=
         if S_BA is None:
             vx, vy = ref_velocity
         else:
-            s_dot = ctl._base_reference_rate(S_BA, rho, 0.5, 0.0)
+            s_dot = ctl.reference_law.eq7(S_BA, rho)
             vx, vy = g.v_B0 * math.cos(heading) * s_dot, g.v_B0 * math.sin(heading) * s_dot
-        v, w, dth = ctl._base_law(dx, dy, rho, th, vx, vy)
-        if printed:
-            w = g.k_B * dth + ctl.theta_Bd
+        v, w, _, dth = law.command(coordination(x_B=x, y_B=y, theta_B=th, x_Bd=xr, y_Bd=yr, rho_B=rho), vx, vy)
         out[k] = k * KIN_DT, math.remainder(math.atan2(dy, dx) - th, 2 * math.pi), rho, v
         x += KIN_DT * v * math.cos(th)
         y += KIN_DT * v * math.sin(th)
@@ -96,7 +95,7 @@ def test_heading_error_decays_at_rate_k_B(robot, k_B):
     slope = np.polyfit(t, np.log(np.abs(dth)), 1)[0]
     assert slope == pytest.approx(-k_B, rel=DECAY_RATE_REL_TOL)
     # The law's own dtheta_B is the measured one (wrapped to (-pi, pi]).
-    _, _, dtheta = ctl._base_law(0.0, -1.0, 1.0, 3.0, 0.0, 0.0)
+    _, _, _, dtheta = ctl.base_law.command(coordination(y_Bd=-1.0, rho_B=1.0, theta_B=3.0), 0.0, 0.0)
     assert dtheta == pytest.approx(math.remainder(-math.pi / 2 - 3.0, 2 * math.pi))
 
 
@@ -105,7 +104,7 @@ HEADINGS = {"heading_29deg": 0.5, "heading_57deg": 1.0, "heading_115deg": 2.0}
 
 @pytest.mark.parametrize("h", HEADINGS.values(), ids=HEADINGS.keys())
 def test_printed_heading_law_leaves_a_large_error_the_corrected_one_removes(robot, h):
-    """NOTES section 3: omega_B = k_B dtheta + theta_Bd (an angle added to a rate) leaves the base turned
+    """docs/paper.md C1: omega_B = k_B dtheta + theta_Bd (an angle added to a rate) leaves the base turned
     away from its reference, by about |h| / (1 + k_B) on a straight reference of heading h; the corrected
     law (theta_Bd_dot) removes the error."""
     g = Gains()
@@ -117,8 +116,8 @@ def test_printed_heading_law_leaves_a_large_error_the_corrected_one_removes(robo
     assert np.max(np.abs(corrected[late, 1])) <= CORRECTED_LATE_ERROR_RAD
 
 
-def test_printed_heading_law_error_reaches_NOTES_1_2_rad(robot):
-    """NOTES section 3's number: on a reference heading 172 degrees the printed law leaves about 1.2 rad."""
+def test_printed_heading_law_error_reaches_1_2_rad(robot):
+    """The number of docs/paper.md C1: on a reference heading 172 degrees the printed law leaves about 1.2 rad."""
     h = 3.0
     pose, ref_vel = (-0.1 * math.cos(h), -0.1 * math.sin(h), h), (0.15 * math.cos(h), 0.15 * math.sin(h))
     printed = _simulate_base(_controller(robot), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel, printed=True)
@@ -145,8 +144,7 @@ def test_straight_path_base_speed_tends_to_v_B0(robot, g):
     assert sim[-1, 3] == pytest.approx(g.v_B0, rel=CONVERGED_REL_TOL)
     assert sim[-1, 2] == pytest.approx(g.v_B0 / g.gamma, rel=CONVERGED_REL_TOL)
     # Without the calibration (c_B = 1) the base runs slow: the calibration is what gives v_B0.
-    ctl = _controller(robot, g)
-    ctl.c_B = 1.0
+    ctl = _controller(robot, dataclasses.replace(g, c_B=1.0))
     uncalibrated = _simulate_base(ctl, (-0.3, 0.25, -0.5), (0.0, 0.0), 15.0, S_BA=1.0, heading=0.4)
     assert uncalibrated[-1, 3] < 0.95 * g.v_B0
 
@@ -175,9 +173,14 @@ def test_gripper_reference_waits_as_its_tracking_error_grows(robot, kind, speed_
     The reference point sits at the home wrist, well inside the shell: the guarded governor does not bind."""
     g = Gains()
     ctl = _controller(robot, g, kind=kind)
-    pe = np.array([[0.55, -0.15, 0.95], [speed_A, 0.0, 0.0], [0.0, 0.0, 0.0]])
+
+    def rate_at(r):
+        c = coordination(x_Ad=0.55, y_Ad=-0.15, z_Ad=0.95, dp_A=speed_A, S_AB=S_AB, rho_A=r, speed_A=speed_A)
+        s_A_dot = ctl.reference_law.gripper_rate(c)
+        return ctl.governor.limit(c, s_A_dot)[0] if ctl.governor is not None else s_A_dot
+
     rho = np.linspace(0.0, 0.5, 51)
-    rate = np.array([ctl._gripper_reference_rate(S_AB, r, speed_A, 0.0, 0.0, pe) for r in rho])
+    rate = np.array([rate_at(r) for r in rho])
     assert rate[0] == pytest.approx(S_AB * g.c_A_value * g.v_A0 / speed_A, abs=RATE_TOL)
     assert np.all(np.diff(rate) < 0.0)
     np.testing.assert_allclose(rate, rate[0] * np.exp(-g.alpha_A * rho), atol=RATE_TOL)
@@ -187,19 +190,16 @@ def test_gripper_reference_waits_as_its_tracking_error_grows(robot, kind, speed_
 def test_stepping_with_a_displaced_arm_slows_the_gripper_reference(robot, kind):
     """Through `step`: the arm turned away from the path's start (joint 1) makes rho_A grow and s_A_dot fall."""
     g = Gains()
-    home_q = np.array([0.0, 0.174533, -2.967060, 0.0, -0.349066, 0.0])
-    wrist = kin.wrist_in_world(robot.geometry, np.zeros(3), home_q)
+    wrist = kin.wrist_in_world(robot.geometry, np.zeros(3), HOME_Q)
     path = Line(tuple(wrist), (wrist[0] + 3.0, wrist[1], wrist[2]))
-    out = np.zeros(9)
     rows = []
     for dq1 in (0.0, 0.02, 0.05, 0.1, 0.2, 0.3):
         ctl = _controller(robot, g, path, kind)
-        q = home_q.copy()
+        q = HOME_Q.copy()
         q[0] = dq1
-        ctl.reset(Start(), np.zeros(3), q)
-        ctl.step(np.zeros(3), q, out)
-        tm = ctl.telemetry
-        rows.append((tm[T["rho_A"]], tm[T["s_A_dot"]], tm[T["S_AB"]]))
+        ctl.reset(observe(np.zeros(3), q))
+        tm = telemetry(ctl, ctl.step(observe(np.zeros(3), q)))
+        rows.append((tm["rho_A"], tm["s_A_dot"], tm["S_AB"]))
     rho_A, s_A_dot, S_AB = np.array(rows).T
     assert rho_A[0] < 1e-12 and np.all(np.diff(rho_A) > 0.0)
     assert np.all(S_AB == S_AB[0])  # rho_r does not depend on the arm
@@ -209,7 +209,7 @@ def test_stepping_with_a_displaced_arm_slows_the_gripper_reference(robot, kind):
 
 
 def test_arm_calibration_gives_v_A0(robot):
-    """NOTES section 3 (Sec. 4.1, arm analogue): with S_AB = 1 on a straight path, c_A = exp(alpha_A v_A0 / k_A)
+    """docs/paper.md C7 (Sec. 4.1, arm analogue): with S_AB = 1 on a straight path, c_A = exp(alpha_A v_A0 / k_A)
     makes an ideal arm (r_A_dot = k_A (r_Ad - r_A)) follow at v_A0, rho_A -> v_A0 / k_A."""
     g = Gains()
     ctl = _controller(robot, g)
@@ -219,20 +219,20 @@ def test_arm_calibration_gives_v_A0(robot):
     for _ in range(int(10.0 / KIN_DT)):
         path.eval_into(s, pe)
         rho_A = math.hypot(pe[0, 0] - r_A[0], pe[0, 1] - r_A[1])
-        s += KIN_DT * ctl._gripper_reference_rate(1.0, rho_A, 1.0, 0.0, 0.0, pe)
+        s += KIN_DT * ctl.reference_law.eq9(1.0, rho_A, 1.0)
         v = g.k_A * (pe[0] - r_A)
         r_A = r_A + KIN_DT * v
     assert np.linalg.norm(v) == pytest.approx(g.v_A0, rel=1e-3)
     assert rho_A == pytest.approx(g.v_A0 / g.k_A, rel=1e-3)
 
 
-# --- PaperController.step on synthetic states ------------------------------------------------------
+# --- the controller's step on synthetic states -----------------------------------------------------
 
 
 def _regular_states(robot, rng, n, inside_shell=True):
     """(base pose, arm q) pairs away from the singularities and with the wrist inside the guarded shell."""
     g, ws, guard = robot.geometry, Workspace(), Guard()
-    r_cyl = kin.shoulder_singularity_radius(g, ws.shoulder_margin + guard.margin)
+    r_cyl = wsp.shoulder_singularity_radius(g, ws.shoulder_margin + guard.margin)
     out = []
     for base, q in zip(random_base_pose(rng, 8 * n), random_arm_q(rng, robot, 8 * n), strict=True):
         e = kin.wrist_in_shoulder(g, q)
@@ -250,63 +250,61 @@ def _regular_states(robot, rng, n, inside_shell=True):
 def test_zero_error_gives_zero_command(robot, rng, kind):
     """Arm at its reference, base at its reference, the references at rest (end of the path): all nine
     commands are zero, and so are v_B and omega_B."""
-    out = np.empty(9)
     for base, q in _regular_states(robot, rng, 100):
         wrist = kin.wrist_in_world(robot.geometry, base, q)
         path = Line((wrist[0] - 1.0, wrist[1] + 0.5, wrist[2] - 0.05), tuple(wrist))
-        ctl = _controller(robot, Gains(), path, kind)
-        ctl.reset(Start(base_pose=tuple(base), base_reference=(base[0], base[1]), s_A=path.s_end), base, q)
-        ctl.step(base, q, out)
-        np.testing.assert_allclose(out, 0.0, atol=ZERO_CMD_TOL)
-        tm = ctl.telemetry
-        assert abs(tm[T["v_B"]]) <= ZERO_CMD_TOL and abs(tm[T["omega_B"]]) <= ZERO_CMD_TOL
-        assert tm[T["s_A_dot"]] == 0.0 and tm[T["s_B_dot"]] == 0.0
+        start = Start(base_pose=tuple(base), base_reference=(base[0], base[1]), s_A=path.s_end)
+        cls = PaperController if kind == "paper" else GuardedController
+        ctl = cls(make_setup(robot, path, start=start))
+        ctl.reset(observe(base, q))
+        tick = ctl.step(observe(base, q))
+        np.testing.assert_allclose(tick.command.q_dot, 0.0, atol=ZERO_CMD_TOL)
+        tm = telemetry(ctl, tick)
+        assert abs(tick.command.v_B) <= ZERO_CMD_TOL and abs(tick.command.omega_B) <= ZERO_CMD_TOL
+        assert tm["v_B"] == tick.command.v_B and tm["omega_B"] == tick.command.omega_B
+        assert tm["s_A_dot"] == 0.0 and tm["s_B_dot"] == 0.0
 
 
 def test_step_realises_the_arm_and_base_laws(robot, rng):
-    """Eq. (9) through eq. (4): J q_dot + F(v_B, omega_B) = k_A (r_Ad - r_A); the base commands are the
-    unicycle map (eq. 3) of (v_B, omega_B); the wrist joints are held on their initial angles."""
+    """Eq. (9) through eq. (4): J q_dot + F(v_B, omega_B) = k_A (r_Ad - r_A); the base command is the
+    unicycle's (v_B, omega_B) (eq. 3); the wrist joints are held on their initial angles."""
     g = Gains()
-    out = np.empty(9)
     for base, q in _regular_states(robot, rng, 100, inside_shell=False):
         wrist = kin.wrist_in_world(robot.geometry, base, q)
         offset = rng.uniform(-0.1, 0.1, 3)
         start = wrist + offset
         path = Line(tuple(start), (start[0] + 2.0, start[1] - 1.0, start[2]))
-        ctl = _controller(robot, g, path)
         ref = base[:2] + rng.uniform(-0.2, 0.2, 2)
-        ctl.reset(Start(base_pose=tuple(base), base_reference=tuple(ref)), base, q)
+        ctl = PaperController(make_setup(robot, path, gains=g, start=Start(base_pose=tuple(base),
+                                                                           base_reference=tuple(ref))))
+        ctl.reset(observe(base, q))
         q_now = q + np.r_[0.0, 0.0, 0.0, rng.uniform(-0.1, 0.1, 3)]  # wrist joints moved since reset
-        ctl.step(base, q_now, out)
-        tm = ctl.telemetry
-        v_B, omega_B = tm[T["v_B"]], tm[T["omega_B"]]
-        F = kin.base_motion_term(robot.geometry, base[2], q_now, v_B, omega_B)
+        tick = ctl.step(observe(base, q_now))
+        tm, cmd = telemetry(ctl, tick), tick.command
+        F = kin.base_motion_term(robot.geometry, base[2], q_now, cmd.v_B, cmd.omega_B)
         J = kin.world_jacobian(robot.geometry, base[2], q_now)
-        np.testing.assert_allclose(J @ out[3:6] + F, g.k_A * offset, atol=JQ_TOL)
-        np.testing.assert_allclose(out[:3], kin.unicycle_to_planar(base[2], v_B, omega_B), atol=1e-15)
-        np.testing.assert_allclose(out[6:9], WRIST_HOLD_GAIN * (q[3:6] - q_now[3:6]), atol=1e-15)
+        np.testing.assert_allclose(J @ np.array(cmd.q_dot[:3]) + F, g.k_A * offset, atol=JQ_TOL)
+        np.testing.assert_allclose(cmd.q_dot[3:], WRIST_HOLD_GAIN * (q[3:6] - q_now[3:6]), atol=1e-15)
         # First tick from rest: the acceleration limits bound the base command.
-        assert abs(v_B) <= ctl.limits.accel_max * CTRL_DT + 1e-15
-        assert abs(omega_B) <= ctl.limits.alpha_max * CTRL_DT + 1e-15
-        assert tm[T["rho_A"]] == pytest.approx(math.hypot(offset[0], offset[1]), abs=1e-12)
-        assert tm[T["rho_B"]] == pytest.approx(math.hypot(*(ref - base[:2])), abs=1e-12)
+        assert abs(cmd.v_B) <= ctl.limits.accel_max * CTRL_DT + 1e-15
+        assert abs(cmd.omega_B) <= ctl.limits.alpha_max * CTRL_DT + 1e-15
+        assert tm["rho_A"] == pytest.approx(math.hypot(offset[0], offset[1]), abs=1e-12)
+        assert tm["rho_B"] == pytest.approx(math.hypot(*(ref - base[:2])), abs=1e-12)
 
 
 def test_telemetry_rate_terms_predict_rho_r(robot):
     """The telemetry's base and arm terms of rho_r_dot add up to rho_r's change per tick, on a curved path;
     with the planner of Sec. 5.1 (eq. 13) the base reference always heads at the gripper reference, so
-    cos(Delta_r - theta_Br) = -1 and the base term is -v_B0 s_B_dot (NOTES section 3)."""
+    cos(Delta_r - theta_Br) = -1 and the base term is -v_B0 s_B_dot (docs/paper.md, section 4)."""
     g = Gains()
     path = Arc((0.55, 1.35), 1.5, -math.pi / 2, math.pi, 0.95)
-    ctl = _controller(robot, g, path)
-    home_q = np.array([0.0, 0.174533, -2.967060, 0.0, -0.349066, 0.0])
-    ctl.reset(Start(base_reference=(-0.3, 0.4)), np.zeros(3), home_q)
-    out = np.empty(9)
+    ctl = PaperController(make_setup(robot, path, gains=g, start=Start(base_reference=(-0.3, 0.4))))
+    obs = observe(np.zeros(3), HOME_Q)
+    ctl.reset(obs)
     rows = []
     for _ in range(600):  # the robot does not move: only the virtual vehicles do
-        ctl.step(np.zeros(3), home_q, out)
-        tm = ctl.telemetry
-        rows.append((tm[T["rho_r"]], tm[T["rho_r_dot_base"]], tm[T["rho_r_dot_arm"]], tm[T["s_B_dot"]]))
+        tm = telemetry(ctl, ctl.step(obs))
+        rows.append((tm["rho_r"], tm["rho_r_dot_base"], tm["rho_r_dot_arm"], tm["s_B_dot"]))
     rho_r, base, arm, s_B_dot = np.array(rows).T
     np.testing.assert_allclose(np.diff(rho_r), CTRL_DT * (base + arm)[:-1], atol=RHO_R_STEP_TOL)
     np.testing.assert_allclose(base, -g.v_B0 * s_B_dot, atol=1e-15)

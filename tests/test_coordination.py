@@ -21,8 +21,8 @@ import math
 import numpy as np
 import pytest
 
-from mmsim import coordination as coord
-from mmsim.scenario import Gains
+from mmsim.control import coordination as coord
+from mmsim.scenario.types import Gains
 
 N_STATES = 2000
 FD_STEP_S = 1e-6  # [s] central difference step for rho_r_dot

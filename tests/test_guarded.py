@@ -15,19 +15,21 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from mmsim import kinematics as kin
-from mmsim.controller import THETA_BD_RATE_EPS_M, BaseLimits, PaperController, T
-from mmsim.guarded import HEADING_FADE_M, JOINT_STOP_RAD, GuardedController, _project_shell_cylinder
+from mmsim.model import kinematics as kin
+from mmsim.model import workspace as wsp
+from mmsim.control.guard import JOINT_STOP_RAD, project_shell_cylinder
+from mmsim.control.guarded import HEADING_FADE_M, GuardedController
+from mmsim.control.paper import THETA_BD_RATE_EPS_M, PaperController
 from mmsim.paths import Arc, Line, Polyline
-from mmsim.runner import Runner
-from mmsim.scenario import BaseHold, Gains, Guard, OdometryNoise, Push, Scenario, Start, Workspace
-from mmsim.scenario_file import load_scenario, with_overrides
+from mmsim.sim.runner import Runner
+from mmsim.scenario.types import BaseHold, Gains, Guard, OdometryNoise, Push, Scenario, Start, Workspace
+from mmsim.scenario.loader import load_scenario, with_overrides
 
 from conftest import random_arm_q, random_base_pose
+from support import HOME_Q, HOME_WRIST, coordination, make_setup, observe, telemetry
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 CTRL_DT = 0.01  # [s]
-HOME_WRIST = (0.55, -0.15, 0.95)  # [m] about where the home keyframe puts the wrist centre
 N_STATES = 3000
 QP_TOL = 1e-12  # [m/s] constraint residuals and optimality of the projection, per m/s of correction
 # The projection's 2x2 solve loses about eps / (1 - (n.m)^2) when the two normals are close to parallel
@@ -46,12 +48,15 @@ COMPASS_RAD = tuple(k * math.pi / 4 for k in range(-3, 5))
 
 
 def _guarded(robot, path=None, guard: Guard | None = None, gains: Gains | None = None) -> GuardedController:
-    guard = guard if guard is not None else Guard()
-    gains = gains if gains is not None else Gains()
-    path = path if path is not None else Line(HOME_WRIST, (HOME_WRIST[0] + 3.0, HOME_WRIST[1], HOME_WRIST[2]))
-    limits = BaseLimits(v_max=float(robot.ctrl_max[0]), omega_max=float(robot.ctrl_max[2]))
-    return GuardedController(robot.geometry, path, gains, limits, CTRL_DT, workspace=Workspace(), guard=guard,
-                             ctrl_max=robot.ctrl_max[3:6].copy())
+    return GuardedController(make_setup(robot, path, gains=gains, guard=guard))
+
+
+def _reference_rate(ctl, S_AB: float, pe: np.ndarray, x_B: float = 0.0, y_B: float = 0.0) -> float:
+    """The gripper reference's rate at rho_A = 0 with the path evaluated as pe (rows r_Ad, r_Ad')."""
+    c = coordination(S_AB=S_AB, speed_A=math.hypot(pe[1, 0], pe[1, 1]), x_B=x_B, y_B=y_B,
+                     x_Ad=pe[0, 0], y_Ad=pe[0, 1], z_Ad=pe[0, 2], dp_A=pe[1, 0], dq_A=pe[1, 1], dh_A=pe[1, 2])
+    rate = ctl.reference_law.gripper_rate(c)
+    return ctl.governor.limit(c, rate)[0] if ctl.governor is not None else rate
 
 
 @functools.cache
@@ -158,14 +163,12 @@ def test_base_hold_stalls_the_gripper_reference_and_it_resumes():
 
 def test_gripper_reference_never_runs_backwards(robot):
     """Inside R_min with the gripper reference heading at the base's, the corrected S_AB is negative: the
-    paper's reference runs backwards along its path (the printed livelock, NOTES section 4); the guarded
+    paper's reference runs backwards along its path (the printed livelock, docs/paper.md section 4); the guarded
     one waits (S_AB taken as 0)."""
     pe = np.array([[*HOME_WRIST], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
     S_AB = -0.4
-    assert _guarded(robot)._gripper_reference_rate(S_AB, 0.0, 1.0, 0.0, 0.0, pe) == 0.0
-    limits = BaseLimits(v_max=1.0, omega_max=1.5)
-    paper = PaperController(robot.geometry, _guarded(robot).path, Gains(), limits, CTRL_DT)
-    assert paper._gripper_reference_rate(S_AB, 0.0, 1.0, 0.0, 0.0, pe) < 0.0
+    assert _reference_rate(_guarded(robot), S_AB, pe) == 0.0
+    assert _reference_rate(PaperController(make_setup(robot)), S_AB, pe) < 0.0
 
 
 def test_heading_loop_fades_out_at_the_base_reference(robot):
@@ -175,7 +178,8 @@ def test_heading_loop_fades_out_at_the_base_reference(robot):
     for rho_B in (1e-5, 1e-4, 1e-3, 0.01, 0.1, 1.0):
         ctl = _guarded(robot)
         dx, dy = rho_B * math.cos(0.6), rho_B * math.sin(0.6)  # 0.6 rad to the left of the heading
-        v, omega, dtheta = ctl._base_law(dx, dy, rho_B, 0.0, 0.0, 0.0)
+        ctl.base_law.reset(0.0)
+        v, omega, _, dtheta = ctl.base_law.command(coordination(x_Bd=dx, y_Bd=dy, rho_B=rho_B), 0.0, 0.0)
         fade = rho_B**2 / (rho_B**2 + HEADING_FADE_M**2)
         theta_Bd_dot = dy * v / (rho_B**2 + THETA_BD_RATE_EPS_M**2)  # reference still, base moving at v
         assert dtheta == pytest.approx(0.6, abs=1e-12)
@@ -186,19 +190,17 @@ def test_heading_loop_fades_out_at_the_base_reference(robot):
 def test_base_reverses_toward_a_reference_behind_it(robot):
     """The base reference behind the base, the gripper path ahead: the guarded base backs up facing the
     path instead of turning round (joint 1 cannot reach behind the base); the paper's base turns."""
-    home_q = np.array([0.0, 0.174533, -2.967060, 0.0, -0.349066, 0.0])
-    wrist = kin.wrist_in_world(robot.geometry, np.zeros(3), home_q)
+    wrist = kin.wrist_in_world(robot.geometry, np.zeros(3), HOME_Q)
     path = Line(tuple(wrist), (wrist[0] + 3.0, wrist[1], wrist[2]))
-    out = np.empty(9)
+    obs = observe(np.zeros(3), HOME_Q)
     heading_error = {}
-    for kind in ("guarded", "paper"):
-        ctl = _guarded(robot, path) if kind == "guarded" else PaperController(
-            robot.geometry, path, Gains(), BaseLimits(1.0, 1.5), CTRL_DT)
-        ctl.reset(Start(base_reference=(-0.3, 0.02)), np.zeros(3), home_q)
+    for cls in (GuardedController, PaperController):
+        ctl = cls(make_setup(robot, path, start=Start(base_reference=(-0.3, 0.02))))
+        ctl.reset(obs)
         for _ in range(20):  # the robot is still: 0.2 s of commands
-            ctl.step(np.zeros(3), home_q, out)
-            assert ctl.telemetry[T["v_B"]] < 0.0
-        heading_error[kind] = ctl.telemetry[T["dtheta_B"]]
+            tick = ctl.step(obs)
+            assert tick.command.v_B < 0.0
+        heading_error["guarded" if cls is GuardedController else "paper"] = telemetry(ctl, tick)["dtheta_B"]
     # The reference is 0.067 rad off straight behind: the guarded base steers its back onto it.
     assert abs(heading_error["guarded"]) < 0.1 and abs(heading_error["paper"]) > 0.5 * math.pi + 0.3
 
@@ -238,7 +240,7 @@ def test_projection_meets_its_constraints_and_is_the_closest_point(rng, generic_
     changed = 0
     for _ in range(N_STATES):
         n, m, lo, hi, c, u = _qp_state(rng, generic_m)
-        v = np.array(_project_shell_cylinder(*u, *n, lo, hi, m[0], m[1], c))
+        v = np.array(project_shell_cylinder(*u, *n, lo, hi, m[0], m[1], c))
         tol = QP_TOL * (1.0 + np.linalg.norm(v - u))  # round-off grows with the size of the correction
         assert lo - tol <= n @ v <= hi + tol
         assert m @ v >= c - tol
@@ -258,7 +260,7 @@ def test_projection_leaves_a_feasible_command_unchanged(rng):
     for _ in range(N_STATES):
         n, m, lo, hi, c, u = _qp_state(rng, False)
         if lo <= n @ u <= hi and m @ u >= c:
-            assert _project_shell_cylinder(*u, *n, lo, hi, m[0], m[1], c) == tuple(u)
+            assert project_shell_cylinder(*u, *n, lo, hi, m[0], m[1], c) == tuple(u)
             kept += 1
     assert kept > N_STATES // 20
 
@@ -272,7 +274,7 @@ def test_projection_with_parallel_normals(rng):
         hi = lo + abs(rng.normal())
         c = rng.uniform(lo - 1.0, hi)  # feasible
         u = 2.0 * rng.normal(size=3)
-        v = np.array(_project_shell_cylinder(*u, *n, lo, hi, n[0], n[1], c))
+        v = np.array(project_shell_cylinder(*u, *n, lo, hi, n[0], n[1], c))
         target = min(hi, max(lo, c, n @ u))
         np.testing.assert_allclose(v, u + (target - n @ u) * n, atol=QP_TOL)
 
@@ -283,7 +285,7 @@ def test_projection_with_parallel_normals(rng):
 def _safe_states(robot, rng, n):
     """(base pose, arm q): regular, the wrist inside the filter's shell and outside its cylinder."""
     g, ws, guard = robot.geometry, Workspace(), Guard()
-    r_cyl = kin.shoulder_singularity_radius(g, ws.shoulder_margin + guard.margin)
+    r_cyl = wsp.shoulder_singularity_radius(g, ws.shoulder_margin + guard.margin)
     out = []
     for base, q in zip(random_base_pose(rng, 8 * n), random_arm_q(rng, robot, 8 * n), strict=True):
         e = kin.wrist_in_shoulder(g, q)
@@ -308,24 +310,26 @@ def test_filtered_command_keeps_every_barrier_rate(robot, rng, base_moves):
     commanded or a safety behaviour holds it (the filter's claim: n . e_dot = n . (u - s_dot) either way)."""
     g = robot.geometry
     ctl = _guarded(robot)
-    kappa = ctl.guard.kappa
+    kappa, b = Guard().kappa, ctl.bounds
+    (stage,) = ctl.task_stages
     unfiltered_violations = 0
     states = _safe_states(robot, rng, 500)
     for base, q in states:
         v_B, omega_B = rng.uniform(-0.6, 0.6), rng.uniform(-1.0, 1.0)
         wrist = kin.wrist_in_world(g, base, q)
         u_nom = rng.normal(size=3) * 0.6
-        h0 = _barriers(g, base, q, ctl.P_out, ctl.P_in, ctl.r_cyl)
-        base_dot = kin.unicycle_to_planar(base[2], v_B, omega_B) if base_moves else np.zeros(3)
+        h0 = _barriers(g, base, q, b.P_out, b.P_in, b.r_cyl)
+        base_dot = np.array(kin.unicycle_to_planar(base[2], v_B, omega_B)) if base_moves else np.zeros(3)
         rates = {}
         for label, filtered in (("filtered", True), ("nominal", False)):
             u = u_nom.copy()
             if filtered:
-                ctl._filter_arm_command(u, base[0], base[1], *wrist, v_B, omega_B, base[2], q)
+                c = coordination(x_B=base[0], y_B=base[1], theta_B=base[2], x_A=wrist[0], y_A=wrist[1], z_A=wrist[2])
+                u = np.array(stage.apply(c, tuple(u), v_B, omega_B)[0])
             q_dot = kin.arm_joint_velocities(g, base[2], q, u, v_B, omega_B)
             q1 = q.copy()
             q1[:3] += FD_STEP_S * q_dot
-            h1 = _barriers(g, base + FD_STEP_S * base_dot, q1, ctl.P_out, ctl.P_in, ctl.r_cyl)
+            h1 = _barriers(g, base + FD_STEP_S * base_dot, q1, b.P_out, b.P_in, b.r_cyl)
             rates[label] = (h1 - h0) / FD_STEP_S
         assert np.all(rates["filtered"] >= -kappa * h0 - BARRIER_FD_TOL), (base, q, rates, h0)
         unfiltered_violations += np.any(rates["nominal"] < -kappa * h0 - BARRIER_FD_TOL)
@@ -337,7 +341,7 @@ def _filter_rates(sc, r, geometry):
     largest radial speed the unfiltered command and the base can have, |u_nom| + |v_B| [m/s]."""
     tm, guard, ws = r.telemetry, sc.guard, sc.workspace
     P_out, P_in = ws.P_max - guard.margin, ws.P_min + guard.margin
-    r_cyl = kin.shoulder_singularity_radius(geometry, ws.shoulder_margin + guard.margin)
+    r_cyl = wsp.shoulder_singularity_radius(geometry, ws.shoulder_margin + guard.margin)
     ex, ey = tm["x_A"] - r.base_pose[:, 0], tm["y_A"] - r.base_pose[:, 1]
     ez = tm["z_A"] - geometry.shoulder_height_m
     e, eh = np.sqrt(ex**2 + ey**2 + ez**2), np.hypot(ex, ey)
@@ -386,13 +390,13 @@ def test_filter_holds_the_wrist_on_the_shell_when_the_reference_is_out_of_reach(
     runner = Runner(sc, controller="guarded")
     r = runner.run()
     _assert_workspace_held(r)
-    ctl = runner.controller
+    b = runner.controller.bounds
     if ends == OUT_OF_REACH["start_beyond_P_max"]:
-        assert ctl.P_out - SETTLE_ON_SHELL_M <= np.max(r.P_step) <= ctl.P_out + SHELL_OVERSHOOT_M
+        assert b.P_out - SETTLE_ON_SHELL_M <= np.max(r.P_step) <= b.P_out + SHELL_OVERSHOOT_M
     else:
-        assert np.min(r.P_step) >= ctl.P_in - SHELL_OVERSHOOT_M
-        assert np.min(r.horizontal_step) >= ctl.r_cyl - SHELL_OVERSHOOT_M
-        assert min(np.min(r.P_step) - ctl.P_in, np.min(r.horizontal_step) - ctl.r_cyl) <= SETTLE_ON_SHELL_M
+        assert np.min(r.P_step) >= b.P_in - SHELL_OVERSHOOT_M
+        assert np.min(r.horizontal_step) >= b.r_cyl - SHELL_OVERSHOOT_M
+        assert min(np.min(r.P_step) - b.P_in, np.min(r.horizontal_step) - b.r_cyl) <= SETTLE_ON_SHELL_M
     assert np.any(r.telemetry["guard_active"] == 1.0)
     assert Runner(sc, controller="paper").run().violations > 0
 
@@ -404,17 +408,18 @@ def test_governor_bound_keeps_the_reference_barriers(robot, rng):
     """At s_A_dot = bound the reference's barrier rates (shoulder taken still) are >= -kappa h for the
     outer shell, the inner shell and the cylinder, and one of them is tight."""
     ctl = _guarded(robot)
-    kappa, zs = ctl.guard.kappa, robot.geometry.shoulder_height_m
+    kappa, zs, b = Guard().kappa, robot.geometry.shoulder_height_m, ctl.bounds
     for _ in range(N_STATES):
         x_B, y_B = rng.uniform(-3, 3, 2)
         direction = rng.normal(size=3)
         e = rng.uniform(0.25, 0.95) * direction / np.linalg.norm(direction)  # inside and outside the shell
         d = np.r_[rng.normal(size=2), 0.3 * rng.normal()]
-        pe = np.array([[x_B + e[0], y_B + e[1], zs + e[2]], d, np.zeros(3)])
-        bound = ctl._governor_bound(x_B, y_B, pe)
+        c = coordination(x_B=x_B, y_B=y_B, x_Ad=x_B + e[0], y_Ad=y_B + e[1], z_Ad=zs + e[2],
+                         dp_A=d[0], dq_A=d[1], dh_A=d[2])
+        bound = ctl.governor.bound(c)
         assert 0.0 <= bound < math.inf
         g, gh = e @ d, e[:2] @ d[:2]
-        h = np.array([ctl.P_out**2 - e @ e, e @ e - ctl.P_in**2, e[:2] @ e[:2] - ctl.r_cyl**2])
+        h = np.array([b.P_out**2 - e @ e, e @ e - b.P_in**2, e[:2] @ e[:2] - b.r_cyl**2])
         grad = np.array([-2 * g, 2 * g, 2 * gh])  # dh/ds
         slack = grad * bound + kappa * np.maximum(h, 0.0)
         assert np.all(slack >= -1e-12 * (1.0 + bound))
@@ -441,10 +446,11 @@ def test_governor_stops_the_reference_at_the_shell_of_a_still_shoulder(robot, en
         e = pe[0] - np.array([0.0, 0.0, zs])
         dist.append(np.linalg.norm(e))
         horiz.append(math.hypot(e[0], e[1]))
-        s = s + CTRL_DT * ctl._gripper_reference_rate(1.0, 0.0, 1.0, 0.0, 0.0, pe)
+        s = s + CTRL_DT * _reference_rate(ctl, 1.0, pe)
     dist, horiz = np.array(dist), np.array(horiz)
-    assert np.all(dist <= ctl.P_out) and np.all(dist >= ctl.P_in) and np.all(horiz >= ctl.r_cyl)
-    boundary = ctl.P_out if end[0] > 0 else ctl.P_in
+    b = ctl.bounds
+    assert np.all(dist <= b.P_out) and np.all(dist >= b.P_in) and np.all(horiz >= b.r_cyl)
+    boundary = b.P_out if end[0] > 0 else b.P_in
     assert dist[-1] == pytest.approx(boundary, abs=1e-3)
     assert s < path.s_end
 
@@ -458,20 +464,26 @@ def test_separation_is_regulated_toward_R_d_in_both_directions(robot):
     ctl = _guarded(robot)
     R_d = 0.5 * (g.R_min + g.R_max)
     rho_B = 0.07
-    scale = ctl.c_B * math.exp(-g.alpha_B * rho_B)
+    law = ctl.reference_law
+    scale = g.c_B_value * math.exp(-g.alpha_B * rho_B)
+
+    def rate(S_BA, rho_r, v_A):  # the base reference's rate, the gripper reference moving at v_A along it
+        c = coordination(S_BA=S_BA, rho_B=rho_B, rho_r=rho_r, dp_A=1.0, dp_B=g.v_B0)
+        return law.base_rate(c, v_A)
+
     rho_r = np.linspace(0.1, 1.2, 1101)
     for v_A in (0.0, 0.1, -0.1):
-        rates = np.array([ctl._base_reference_rate(7.0, rho_B, r, v_A) for r in rho_r])
+        rates = np.array([rate(7.0, r, v_A) for r in rho_r])
         assert np.all(np.diff(rates) >= 0.0)
         assert np.max(np.abs(rates)) == pytest.approx(gd.phi_max * scale, rel=1e-12)  # saturates
         expected = np.clip(v_A / g.v_B0 + (rho_r - R_d) / gd.phi_width, -gd.phi_max, gd.phi_max) * scale
         np.testing.assert_allclose(rates, expected, atol=1e-15)
         for S_BA in (-2.0, 0.0, 1.0):
-            assert ctl._base_reference_rate(S_BA, rho_B, 0.7, v_A) == ctl._base_reference_rate(7.0, rho_B, 0.7, v_A)
+            assert rate(S_BA, 0.7, v_A) == rate(7.0, 0.7, v_A)
     # Without feed-forward the base reference backs off inside R_d and closes in beyond it.
-    assert ctl._base_reference_rate(1.0, rho_B, R_d, 0.0) == 0.0
-    assert ctl._base_reference_rate(1.0, rho_B, R_d - 0.05, 0.0) < 0.0
-    assert ctl._base_reference_rate(1.0, rho_B, R_d + 0.05, 0.0) > 0.0
+    assert rate(1.0, R_d, 0.0) == 0.0
+    assert rate(1.0, R_d - 0.05, 0.0) < 0.0
+    assert rate(1.0, R_d + 0.05, 0.0) > 0.0
 
 
 # --- the joint-limit slow-down and the speed limits ------------------------------------------------
@@ -480,13 +492,13 @@ def test_separation_is_regulated_toward_R_d_in_both_directions(robot):
 def _stops(ctl) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(q_lo, q_hi, q_dot_max) of joints 1-3 as arrays: the stops JOINT_STOP_RAD inside the limits [rad]
     and the speed limits [rad/s]."""
-    return np.asarray(ctl.q_lo, dtype=float), np.asarray(ctl.q_hi, dtype=float), np.asarray(ctl.q_dot_max, dtype=float)
+    (lim,) = ctl.joint_stages
+    return np.asarray(lim.q_lo, dtype=float), np.asarray(lim.q_hi, dtype=float), np.asarray(lim.q_dot_max, dtype=float)
 
 
 def _limit(ctl, q3: np.ndarray, qd: np.ndarray) -> np.ndarray:
-    ctl._q_dot[:] = qd
-    ctl._limit_arm(np.r_[q3, 0.0, 0.0, 0.0])
-    return ctl._q_dot.copy()
+    (lim,) = ctl.joint_stages
+    return np.array(lim.apply(None, observe(np.zeros(3), np.r_[q3, 0.0, 0.0, 0.0]), tuple(qd), 0.0, 0.0)[0])
 
 
 def test_limit_arm_slows_toward_a_limit_and_keeps_the_direction(robot, rng):
@@ -495,7 +507,7 @@ def test_limit_arm_slows_toward_a_limit_and_keeps_the_direction(robot, rng):
     np.testing.assert_array_equal(q_lo, np.array(robot.geometry.q_min[:3]) + JOINT_STOP_RAD)
     np.testing.assert_array_equal(q_hi, np.array(robot.geometry.q_max[:3]) - JOINT_STOP_RAD)
     np.testing.assert_array_equal(vmax, robot.ctrl_max[3:6])
-    margin = ctl.guard.joint_limit_margin
+    margin = Guard().joint_limit_margin
     toward_limited = 0
     for _ in range(N_STATES):
         # Each joint anywhere in its range, or within 1.5 margins of a stop (sometimes past it).
@@ -524,7 +536,7 @@ def test_limit_arm_slows_toward_a_limit_and_keeps_the_direction(robot, rng):
 def test_limit_arm_leaves_motion_away_from_a_limit_untouched(robot, joint):
     ctl = _guarded(robot)
     q_lo, q_hi, vmax = _stops(ctl)
-    margin = ctl.guard.joint_limit_margin
+    margin = Guard().joint_limit_margin
     for at_upper in (True, False):
         q = 0.5 * (q_lo + q_hi)
         q[joint] = q_hi[joint] - 0.01 if at_upper else q_lo[joint] + 0.01
@@ -568,7 +580,7 @@ def test_limit_arm_with_zero_margin_stops_a_joint_past_its_stop(robot):
 
 
 def test_paper_controller_leaves_the_workspace_when_the_base_is_held():
-    """NOTES section 4: with the base held (10-18 s) the paper's gripper reference does not wait, and the
+    """docs/paper.md section 4: with the base held (10-18 s) the paper's gripper reference does not wait, and the
     arm is stretched beyond P_max; the guarded controller holds the workspace and completes after the hold."""
     _, paper = _run("base_stuck", "paper", duration=25.0)
     assert paper.violations > 0 and np.max(paper.P_step) > paper.P_max
@@ -584,7 +596,7 @@ def test_paper_controller_leaves_the_workspace_when_the_base_is_held():
 
 
 def test_paper_controller_leaves_the_workspace_on_the_u_turn():
-    """NOTES section 4: on a U-turn the coordination of the reference points alone lets the wrist come too
+    """docs/paper.md section 4: on a U-turn the coordination of the reference points alone lets the wrist come too
     close to the shoulder (below P_min); the guarded controller holds the workspace, completes the path,
     and keeps the reference points' separation in [R_min, R_max]."""
     _, paper = _run("u_turn", "paper", duration=25.0)

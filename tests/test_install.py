@@ -15,8 +15,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBE = (
-    "import mmsim, mmsim.robot, mmsim.cli; "
-    "print(mmsim.__file__); print(mmsim.robot.scene_path()); print(len(mmsim.cli.shipped_scenarios()))"
+    "import mmsim, mmsim.model.robot, mmsim.cli.check_command; "
+    "print(mmsim.__file__); print(mmsim.model.robot.scene_path()); print(len(mmsim.cli.check_command.shipped_scenarios()))"
 )
 
 

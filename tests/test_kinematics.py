@@ -8,7 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mmsim import kinematics as kin
+from mmsim.model import kinematics as kin
+from mmsim.model import workspace as wsp
 from mmsim.errors import SingularJacobianError
 
 from conftest import random_arm_q, random_base_pose
@@ -155,7 +156,7 @@ def test_inverse_reports_the_shoulder_singularity(robot):
 
 
 def test_inverse_reports_the_elbow_singularity(robot):
-    shell = kin.dextrous_shell(robot.geometry)
+    shell = wsp.dextrous_shell(robot.geometry)
     assert math.degrees(shell.q3_straight) == pytest.approx(-87.31, abs=0.005)
     q = np.array([0.2, 0.4, shell.q3_straight, 0, 0, 0])
     assert abs(kin.jacobian_determinant(robot.geometry, q)) < 1e-15
@@ -171,32 +172,35 @@ def test_shell_distance_matches_the_sites(model, robot, rng):
     data = mujoco.MjData(model)
     for base, q in zip(*_states(robot, rng)):
         robot.set_state(data, base, q)
-        assert kin.shell_distance(robot.geometry, q[2]) == pytest.approx(robot.shoulder_wrist_distance(data), abs=FK_TOL_M)
+        assert wsp.shell_distance(robot.geometry, q[2]) == pytest.approx(robot.shoulder_wrist_distance(data), abs=FK_TOL_M)
 
 
 def test_shell_bounds(robot):
     g = robot.geometry
-    shell = kin.dextrous_shell(g)
+    shell = wsp.dextrous_shell(g)
     assert shell.P_max == pytest.approx(0.877, abs=5e-4)
     assert shell.P_min == pytest.approx(0.346, abs=5e-4)
-    assert shell.P_max == pytest.approx(kin.shell_distance(g, shell.q3_straight), abs=1e-12)
+    assert shell.P_max == pytest.approx(wsp.shell_distance(g, shell.q3_straight), abs=1e-12)
     q3 = np.linspace(g.q_min[2], g.q_max[2], 20001)
-    P = [kin.shell_distance(g, x) for x in q3]
+    P = [wsp.shell_distance(g, x) for x in q3]
     assert min(P) == pytest.approx(shell.P_min, abs=1e-9)
     assert max(P) == pytest.approx(shell.P_max, abs=1e-7)
-    assert kin.shoulder_singularity_radius(g) == g.d3
+    assert wsp.shoulder_singularity_radius(g) == g.d3
 
 
 def test_projected_bounds(robot):
-    r_sing = kin.shoulder_singularity_radius(robot.geometry, 0.05)
-    R_min, R_max = kin.projected_bounds(0.45, 0.84, -0.3, r_sing)
+    r_sing = wsp.shoulder_singularity_radius(robot.geometry, 0.05)
+    R_min, R_max = wsp.projected_bounds(0.45, 0.84, -0.3, r_sing)
     assert R_max == pytest.approx(math.sqrt(0.84**2 - 0.3**2))
     assert R_min == pytest.approx(math.sqrt(0.45**2 - 0.3**2))
     # Far below the shoulder the singular cylinder, not P_min, bounds the projection from inside.
-    R_min, _ = kin.projected_bounds(0.45, 0.84, -0.44, r_sing)
+    R_min, _ = wsp.projected_bounds(0.45, 0.84, -0.44, r_sing)
     assert R_min == pytest.approx(r_sing)
-    with pytest.raises(ValueError, match="out of the arm's reach"):
-        kin.projected_bounds(0.45, 0.84, 0.84, r_sing)
+    # Out of reach: no bounds (NaN), elementwise over an array of heights.
+    lo, hi = wsp.projected_bounds(0.45, 0.84, np.array([0.84, -0.3, -0.83]), r_sing)
+    assert np.isnan(lo[0]) and np.isnan(hi[0]) and np.isnan(hi[2])
+    assert hi[1] == pytest.approx(math.sqrt(0.84**2 - 0.3**2))
+    assert wsp.height_reach(0.84, r_sing) == pytest.approx(math.sqrt(0.84**2 - r_sing**2))
 
 
 def test_paper_special_case_determinant(robot, rng):

@@ -12,9 +12,10 @@ import math
 import numpy as np
 import pytest
 
-from mmsim import kinematics as kin
+from mmsim.model import kinematics as kin
+from mmsim.model import workspace as wsp
 from mmsim.errors import SingularJacobianError
-from mmsim.mink_ik import CONFIGURATION_LIMIT_GAIN, MinkArmIK
+from mmsim.control.ik_mink import CONFIGURATION_LIMIT_GAIN, MinkArmIK
 from mmsim.paths import FigureEight, Line
 
 from conftest import random_arm_q, random_base_pose
@@ -125,7 +126,7 @@ def test_near_the_elbow_singularity_mink_stays_bounded_and_the_analytic_inverse_
     velocity limits (the actuators' ctrlrange) allow, and its step stays inside the joint limits.
     """
     g = robot.geometry
-    shell = kin.dextrous_shell(g)
+    shell = wsp.dextrous_shell(g)
     base = np.array([0.5, 0.5, -0.7])
     q = np.array([0.2, 0.3, shell.q3_straight + short_of_straight_rad, 0.0, 0.1, 0.0])
     elbow = kin.singularity_measures(g, q)[1]
@@ -168,8 +169,8 @@ CLOSED_LOOP = {
 
 @pytest.fixture(scope="module")
 def closed_loop_runs():
-    from mmsim.runner import Runner
-    from mmsim.scenario import Scenario
+    from mmsim.sim.runner import Runner
+    from mmsim.scenario.types import Scenario
 
     runs = {}
     for name, (path, duration) in CLOSED_LOOP.items():

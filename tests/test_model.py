@@ -8,9 +8,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mmsim import kinematics as kin
+from mmsim.model import kinematics as kin
+from mmsim.model import workspace as wsp
 from mmsim.errors import ModelError
-from mmsim.robot import ARM_BODIES, JOINTS, SITES, Robot, load_scene, model_dir
+from mmsim.model.robot import Robot, load_scene, model_dir
+from mmsim.model.spec import ARM_BODIES, JOINTS, SITES
 
 from conftest import random_arm_q
 
@@ -57,7 +59,7 @@ def test_home_keyframe_is_inside_the_shell_and_the_limits(model, robot):
     mujoco.mj_forward(model, data)
     q = robot.arm_q(data)
     assert np.all(q > robot.geometry.q_min) and np.all(q < robot.geometry.q_max)
-    shell = kin.dextrous_shell(robot.geometry)
+    shell = wsp.dextrous_shell(robot.geometry)
     P = robot.shoulder_wrist_distance(data)
     assert shell.P_min + 0.1 < P < shell.P_max - 0.1
     assert q[2] < shell.q3_straight  # elbow up: the forearm bends down from the upper arm

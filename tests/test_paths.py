@@ -9,7 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mmsim.paths import Arc, FigureEight, Line, Path, Polyline, Sine, Spline, _solve_tridiagonal
+from mmsim.paths import Arc, FigureEight, Line, Path, Polyline, Sine, Spline
+from mmsim.paths.piecewise import _solve_tridiagonal
 
 FD_STEP = 1e-6  # central-difference step in s
 TOL_D1 = 1e-6  # first derivative vs FD of the position

@@ -10,9 +10,9 @@ import pytest
 
 from mmsim.errors import MmsimError
 from mmsim.paths import Line
-from mmsim.plotting import FIGSIZE_IN, plot_result
-from mmsim.runner import Runner
-from mmsim.scenario import BaseHold, Obstacle, Scenario
+from mmsim.output.plotting import FIGSIZE_IN, plot_result
+from mmsim.sim.runner import Runner
+from mmsim.scenario.types import BaseHold, Obstacle, Scenario
 
 
 def png_size(path: str) -> tuple[int, int]:

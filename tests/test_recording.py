@@ -19,14 +19,17 @@ import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
 
+from mmsim.control.paper import PaperController
 from mmsim.errors import MmsimError
 from mmsim.paths import Line
-from mmsim.recording import (PANELS, PATH_SAMPLES, TIMELINE, TRAILS, VISUAL_GROUP, Columns, RerunRecorder,
-                             geom_archetype, geom_rgba, make_recorder, quat_wxyz_to_xyzw)
-from mmsim.runner import Runner
-from mmsim.scenario import BaseHold, Obstacle, Scenario, Start
+from mmsim.output.recording.blueprint import TIMELINE, TRAILS, panels_for
+from mmsim.output.recording.columns import Columns
+from mmsim.output.recording.recorder import PATH_SAMPLES, VISUAL_GROUP, RerunRecorder, make_recorder
+from mmsim.output.recording.shapes import geom_archetype, geom_rgba, quat_wxyz_to_xyzw
+from mmsim.sim.runner import Runner
+from mmsim.scenario.types import WINDOW_KINDS, BaseHold, Obstacle, Scenario, Start
 
-VALUE_TOL = 1e-9  # scalars are stored as float64: equal to the Result's up to rounding
+VALUE_TOL = 1e-6  # scalars are float64, the Result's telemetry float32: equal up to its rounding (relative)
 POSE_TOL = 1e-6  # transforms are stored as float32 [m]
 STEP_MOTION_M = 1e-3  # how far the wrist moves in one physics step, at most [m]
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -82,7 +85,7 @@ def recorded(tmp_path_factory):
     sc = scenario(start=Start(base_pose=(0.05, -0.02, 0.3)), disturbances=(BaseHold(1.0, 2.0),),
                   obstacles=(Obstacle("crate", (3.0, 3.0, 0.3), (0.2, 0.3, 0.3), 0.5),))
     rec = make_recorder(path, spawn=False, connect=None)
-    runner = Runner(sc, controller="paper", recorder=rec)
+    runner = Runner(sc, controller="guarded", recorder=rec)
     result = runner.run()
     assert result.fault is None and not result.interrupted
     return runner, result, read(path), path
@@ -139,7 +142,9 @@ def test_blueprint_has_the_scene_and_every_panel(recorded):
             kind = batch.column("ViewBlueprint:class_identifier").to_pylist()[-1][0]
             origin = batch.column("ViewBlueprint:space_origin").to_pylist()[-1][0]
             views.append((kind, origin.strip("/")))
-    assert sorted(views) == sorted([("3D", "world"), ("TextLog", "events")] + [("TimeSeries", e) for e in PANELS])
+    panels = panels_for(recorded[0].controller.telemetry_fields)
+    assert "plots/guard" in panels and len(panels) == 11
+    assert sorted(views) == sorted([("3D", "world"), ("TextLog", "events")] + [("TimeSeries", e) for e in panels])
 
 
 def test_every_body_reference_trail_and_panel_is_logged_at_every_frame(recorded):
@@ -147,7 +152,7 @@ def test_every_body_reference_trail_and_panel_is_logged_at_every_frame(recorded)
     frames = int(math.ceil(result.t.size * runner.scenario.rates.ctrl_dt / runner.scenario.rates.log_dt))
     temporal = [f"/world/robot/{runner.model.body(b).name}" for b in range(1, runner.model.nbody)]
     temporal += ["/world/reference/gripper", "/world/reference/base"] + [f"/world/trails/{n}" for n in TRAILS]
-    temporal += [f"/{e}" for e in PANELS]
+    temporal += [f"/{e}" for e in panels_for(runner.controller.telemetry_fields)]
     for entity in temporal:
         t = rec.times_ns(entity)
         assert t.size == frames and np.unique(t).size == frames, entity
@@ -160,11 +165,11 @@ def test_every_body_reference_trail_and_panel_is_logged_at_every_frame(recorded)
 @pytest.mark.parametrize("entity", ["plots/tracking", "plots/separation", "plots/coordination", "plots/path_rates",
                                     "plots/base_command", "plots/arm_rates", "plots/jacobian", "plots/guard"])
 def test_telemetry_series_equal_the_result(recorded, entity):
-    _, result, rec, _ = recorded
+    runner, result, rec, _ = recorded
     t, values = rec.scalars(f"/{entity}")
     idx = tick_of(result, t)
-    for j, name in enumerate(PANELS[entity]):
-        np.testing.assert_allclose(values[:, j], result.telemetry[name][idx], rtol=0, atol=VALUE_TOL, err_msg=name)
+    for j, name in enumerate(panels_for(runner.controller.telemetry_fields)[entity]):
+        np.testing.assert_allclose(values[:, j], result.telemetry[name][idx], rtol=VALUE_TOL, atol=1e-12, err_msg=name)
 
 
 def test_workspace_series_equal_the_physics_steps(recorded):
@@ -178,7 +183,7 @@ def test_workspace_series_equal_the_physics_steps(recorded):
     steps = [np.maximum(idx * n_sub - 1, 0), idx * n_sub]
     errors = [np.max(np.abs(P[:, 0] - result.P_step[j])) + np.max(np.abs(R[:, 0] - result.horizontal_step[j]))
               for j in steps]
-    assert min(errors) < VALUE_TOL, errors
+    assert min(errors) < 1e-7, errors  # P_step is float32
     assert np.all(P[:, 1] == result.P_min) and np.all(P[:, 2] == result.P_max)
     lo, hi = result.projected_bounds()  # at Result.wrist's height: within a physics step's motion of the sensor's
     np.testing.assert_allclose(R[:, 1], lo[idx], rtol=0, atol=STEP_MOTION_M)
@@ -189,8 +194,9 @@ def test_disturbance_windows_are_events_and_flags(recorded):
     runner, result, rec, _ = recorded
     t, flags = rec.scalars("/plots/disturbances")
     idx = tick_of(result, t)
-    hold = flags[:, PANELS["plots/disturbances"].index("base_hold")]
-    want = np.array(["base_hold" in runner.disturbances.active(result.t[i]) for i in idx])  # at the runner's float time
+    k = WINDOW_KINDS.index("base_hold")
+    hold = flags[:, k]
+    want = np.array([runner.disturbances.active(result.t[i])[k] for i in idx])  # at the runner's float time
     assert np.array_equal(hold == 1.0, want) and 40 < want.sum() < 60
     edges = t[1:][np.diff(want.astype(int)) != 0]
     assert [row[0] for row in rec.column("/events/disturbances", "TextLog:text")] == ["base_hold starts", "base_hold ends"]
@@ -202,8 +208,7 @@ def test_first_frame_poses_are_the_start_state_in_xyzw(recorded):
     runner, _, rec, _ = recorded
     m, rb, sc = runner.model, runner.robot, runner.scenario
     d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, rb.home_key)
-    rb.set_state(d, np.array(sc.start.base_pose), rb.arm_q(d).copy())
+    rb.reset(d, sc.start.base_pose)
     for b in range(1, m.nbody):
         entity = f"/world/robot/{m.body(b).name}"
         first = int(np.argmin(rec.times_ns(entity)))
@@ -248,18 +253,16 @@ def test_failed_run_then_end_leaves_a_complete_file(tmp_path):
     """An exception the runner does not catch: whoever catches it calls end() and has every frame."""
     path = str(tmp_path / "failed.rrd")
     rec = RerunRecorder(rrd=path)
-    runner = Runner(scenario(10.0), controller="paper", recorder=rec)
-    step = runner.controller.step
-
     failed_at = []
 
-    def failing_step(base_pose, arm_q, ctrl):
-        if runner.data.time >= 1.5:
-            failed_at.append(runner.data.time)
-            raise RuntimeError("controller bug")
-        step(base_pose, arm_q, ctrl)
+    class Failing(PaperController):  # a controller with a bug that shows at 1.5 s
+        def step(self, observation):
+            if observation.t >= 1.5:
+                failed_at.append(observation.t)
+                raise RuntimeError("controller bug")
+            return super().step(observation)
 
-    runner.controller.step = failing_step
+    runner = Runner(scenario(10.0), controller=Failing, recorder=rec)
     with pytest.raises(RuntimeError):
         runner.run()
     rec.end()
@@ -272,9 +275,9 @@ def test_failed_run_then_end_leaves_a_complete_file(tmp_path):
 KILLED_RUN = """
 import os, signal, sys
 from mmsim.paths import Line
-from mmsim.recording import RerunRecorder
-from mmsim.runner import Runner
-from mmsim.scenario import Scenario
+from mmsim.output.recording import RerunRecorder
+from mmsim.sim.runner import Runner
+from mmsim.scenario.types import Scenario
 sc = Scenario(name="killed", source="", path=Line((0.55, -0.15, 0.95), (6.0, 1.0, 0.95)), duration=10.0)
 def kill(t, duration):
     if t >= 2.5:
@@ -286,18 +289,17 @@ Runner(sc, controller="paper", recorder=RerunRecorder(rrd=sys.argv[1], batch_fra
 CRASHED_RUN = """
 import sys
 from mmsim.paths import Line
-from mmsim.recording import RerunRecorder
-from mmsim.runner import Runner
-from mmsim.scenario import Scenario
+from mmsim.control.paper import PaperController
+from mmsim.output.recording import RerunRecorder
+from mmsim.sim.runner import Runner
+from mmsim.scenario.types import Scenario
 sc = Scenario(name="crashed", source="", path=Line((0.55, -0.15, 0.95), (6.0, 1.0, 0.95)), duration=10.0)
-runner = Runner(sc, controller="paper", recorder=RerunRecorder(rrd=sys.argv[1]))
-step = runner.controller.step
-def failing_step(base_pose, arm_q, ctrl):
-    if runner.data.time >= 1.5:
-        raise RuntimeError("controller bug")
-    step(base_pose, arm_q, ctrl)
-runner.controller.step = failing_step
-runner.run()
+class Failing(PaperController):
+    def step(self, observation):
+        if observation.t >= 1.5:
+            raise RuntimeError("controller bug")
+        return super().step(observation)
+Runner(sc, controller=Failing, recorder=RerunRecorder(rrd=sys.argv[1])).run()
 """
 
 

@@ -12,9 +12,9 @@ import pytest
 
 from mmsim.errors import ScenarioError
 from mmsim.paths import Arc, FigureEight, Line, Polyline, Sine, Spline
-from mmsim.scenario import (ActuatorWeakness, BaseHold, Gains, Guard, Obstacle, OdometryNoise, Push,
+from mmsim.scenario.types import (ActuatorWeakness, BaseHold, Gains, Guard, Obstacle, OdometryNoise, Push,
                             Rates, Scenario, Start, Workspace)
-from mmsim.scenario_file import load_scenario, parse_scenario, with_overrides
+from mmsim.scenario.loader import load_scenario, parse_scenario, with_overrides
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "scenarios" / "README.md"
@@ -239,7 +239,7 @@ REJECTIONS = {
     "missing_path_key": ({"path": '[path]\ntype = "line"\nstart = [0, 0, 1]\n'}, "path.end", "missing"),
     "path_constructor_sweep": ({"path": '[path]\ntype = "arc"\ncenter = [0, 0]\nradius = 1\n'
                                         'start_angle_deg = 0\nsweep_deg = 0\nz = 1.1\n'},
-                               "path.sweep_deg", "sweep_deg must be nonzero"),
+                               "path.sweep_deg", "must be nonzero"),
     "path_constructor_collinear": ({"path": '[path]\ntype = "polyline"\ncorner_radius = 0.2\n'
                                             'waypoints = [[0, 0, 1.1], [1, 0, 1.1], [2, 0, 1.1]]\n'},
                                    "path.waypoints[1]", "collinear"),

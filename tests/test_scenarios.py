@@ -12,16 +12,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mmsim import kinematics as kin
-from mmsim.controller import TELEMETRY_FIELDS
-from mmsim.result import write_json_atomic
-from mmsim.runner import Runner
-from mmsim.scenario_file import load_scenario, with_overrides
+from mmsim.model import kinematics as kin
+from mmsim.model import workspace as wsp
+from mmsim.output.files import write_json_atomic
+from mmsim.sim.runner import Runner
+from mmsim.scenario.loader import load_scenario, with_overrides
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 SCENARIO_FILES = sorted(SCENARIO_DIR.glob("*.toml"))
 SEEDED_RUN_S = 10.0  # [s] long enough for the odometry noise to steer the run
-SITE_TOL_M = 1e-9  # the per-tick arrays against the per-step ones (the same MuJoCo state)
+SITE_TOL_M = 1e-9  # the per-tick float64 arrays against each other (the same MuJoCo state)
+F32_TOL_M = 1e-7  # the float32 records (per-step distances, telemetry) against float64 values [m]
+F32_POS_TOL_M = 1e-6  # float32 world positions (telemetry x_A, ... of up to ~6 m) against float64 ones [m]
 # Summary keys DESIGN.md ("Summary JSON") promises, dotted for nested tables.
 DESIGN_SUMMARY_KEYS = (
     "scenario", "controller", "ik", "seed", "sim_time_s", "wall_time_s", "physics_steps",
@@ -93,13 +95,13 @@ def test_result_carries_the_figure_4_quantities(stem):
     sc, runner, r = _run(stem)
     n = r.t.size
     tm = r.telemetry
-    assert set(TELEMETRY_FIELDS) <= set(tm)
+    assert set(runner.controller.telemetry_fields) == set(tm)
     for name in ("rho_A", "rho_B", "rho_r", "R_min", "R_max"):
         assert tm[name].shape == (n,) and np.all(np.isfinite(tm[name])), name
-    np.testing.assert_array_equal(tm["R_min"], sc.gains.R_min)
-    np.testing.assert_array_equal(tm["R_max"], sc.gains.R_max)
+    np.testing.assert_allclose(tm["R_min"], sc.gains.R_min, rtol=1e-7)  # telemetry is float32
+    np.testing.assert_allclose(tm["R_max"], sc.gains.R_max, rtol=1e-7)
     assert (r.P_min, r.P_max) == (sc.workspace.P_min, sc.workspace.P_max)
-    shell = kin.dextrous_shell(runner.robot.geometry)
+    shell = wsp.dextrous_shell(runner.robot.geometry)
     assert r.shell_P_min < r.P_min < r.P_max < r.shell_P_max
     assert (r.shell_P_min, r.shell_P_max) == (shell.P_min, shell.P_max)
     # P_step[k * steps_per_tick] is the state at t[k]: the distance from the shoulder (above the base pose)
@@ -107,22 +109,22 @@ def test_result_carries_the_figure_4_quantities(stem):
     k = sc.rates.steps_per_tick
     shoulder = np.c_[r.base_pose[:, :2], np.full(n, runner.robot.geometry.shoulder_height_m)]
     wrist_fk = np.c_[tm["x_A"], tm["y_A"], tm["z_A"]]
-    np.testing.assert_allclose(r.P_step[:n * k:k], np.linalg.norm(wrist_fk - shoulder, axis=1), atol=SITE_TOL_M)
+    np.testing.assert_allclose(r.P_step[:n * k:k], np.linalg.norm(wrist_fk - shoulder, axis=1), atol=F32_POS_TOL_M)
     np.testing.assert_allclose(r.horizontal_step[:n * k:k], np.linalg.norm((wrist_fk - shoulder)[:, :2], axis=1),
-                               atol=SITE_TOL_M)
+                               atol=F32_POS_TOL_M)
     projected = r.projected_distance()
     assert projected.shape == (n,) and np.all(np.isfinite(projected))
     # Inside [P_min, P_max] at every step means inside the projected bounds at every tick.
     lo, hi = r.projected_bounds()
     assert np.all(np.isfinite(lo) & np.isfinite(hi))
-    assert np.all((lo <= projected + SITE_TOL_M) & (projected <= hi + SITE_TOL_M))
+    assert np.all((lo <= projected + F32_TOL_M) & (projected <= hi + F32_TOL_M))
     dz = r.wrist[:, 2] - r.shoulder_height
     np.testing.assert_allclose(hi, np.sqrt(r.P_max**2 - dz**2), rtol=1e-12)
     np.testing.assert_allclose(lo, np.sqrt(np.maximum(r.shoulder_radius**2, r.P_min**2 - dz**2)), rtol=1e-12)
     # rho_A and rho_B are the telemetry's own errors: the measured (here exact) wrist and base to their references.
-    np.testing.assert_allclose(tm["rho_A"], np.hypot(tm["x_Ad"] - tm["x_A"], tm["y_Ad"] - tm["y_A"]), atol=1e-12)
+    np.testing.assert_allclose(tm["rho_A"], np.hypot(tm["x_Ad"] - tm["x_A"], tm["y_Ad"] - tm["y_A"]), atol=F32_POS_TOL_M)
     np.testing.assert_allclose(tm["rho_B"], np.hypot(tm["x_Bd"] - r.base_pose[:, 0], tm["y_Bd"] - r.base_pose[:, 1]),
-                               atol=1e-12)
+                               atol=F32_POS_TOL_M)
     # The guarded controller brings the reference points' separation into [R_min, R_max] after the start.
     settled = r.t > 5.0
     assert np.all((tm["rho_r"][settled] >= sc.gains.R_min) & (tm["rho_r"][settled] <= sc.gains.R_max))
@@ -168,13 +170,13 @@ def test_summary_counts_violations_of_a_failing_run():
     assert s["workspace"]["violations"] == r.violations == bad > 0
     assert s["workspace"]["min_margin_m"] < 0.0
     assert s["progress"]["completed"] is False and 0.0 < s["progress"]["fraction"] < 1.0
-    assert math.isclose(s["workspace"]["max_distance_m"], float(np.max(r.P_step)))
+    assert math.isclose(s["workspace"]["max_distance_m"], float(np.max(r.P_step)), rel_tol=1e-7)  # exact vs float32
 
 
 def test_per_tick_wrist_is_the_state_at_the_tick_time():
     sc = with_overrides(load_scenario(SCENARIO_DIR / "line.toml"), duration=3.0)
     r = Runner(sc).run()
     tm = r.telemetry
-    np.testing.assert_allclose(r.wrist, np.c_[tm["x_A"], tm["y_A"], tm["z_A"]], atol=SITE_TOL_M)
+    np.testing.assert_allclose(r.wrist, np.c_[tm["x_A"], tm["y_A"], tm["z_A"]], atol=F32_POS_TOL_M)
     k = sc.rates.steps_per_tick
-    np.testing.assert_allclose(r.projected_distance(), r.horizontal_step[:r.t.size * k:k], atol=SITE_TOL_M)
+    np.testing.assert_allclose(r.projected_distance(), r.horizontal_step[:r.t.size * k:k], atol=F32_TOL_M)

@@ -14,10 +14,11 @@ import pytest
 
 from mmsim.cli import main
 from mmsim.errors import MmsimError
-from mmsim.scenario import ActuatorWeakness, BaseHold, Obstacle, OdometryNoise, Push
-from mmsim.scenario_file import load_scenario, parse_scenario
-from mmsim.sweep import (TABLE_ALL, WORST_SHOWN, Trial, apply_trial, draw_trials, exit_status, format_table,
-                         run_trials)
+from mmsim.scenario.types import ActuatorWeakness, BaseHold, Obstacle, OdometryNoise, Push
+from mmsim.scenario.loader import load_scenario, parse_scenario
+from mmsim.cli.sweep_command import TABLE_ALL, WORST_SHOWN, format_table
+from mmsim.output.verdict import Verdict
+from mmsim.sweep import Trial, aggregate, apply_trial, draw_trials, run_trials
 
 from conftest import SEED
 
@@ -225,13 +226,19 @@ def test_a_sweep_of_base_stuck_never_leaves_the_workspace(sweep_run):
     sweep_rows, calls = sweep_run
     assert calls == [(k, N_SWEEP) for k in range(1, N_SWEEP + 1)]
     assert [r["index"] for r in sweep_rows] == list(range(N_SWEEP))
-    bad = [(r["index"], r["violations"], r["min_margin_m"], r["fault"]) for r in sweep_rows
-           if r["violations"] or r["fault"] or not r["min_margin_m"] > 0.0]
-    assert not bad, f"(trial, violating steps, min margin [m], fault): {bad}"
+    out_of_time = {"status": "incomplete", "reason": "the path was not finished by the end of the run"}
+
+    def cut_short(v):  # the sweep's duration cuts a trial short: the only way one may end not ok
+        return v["status"] == "incomplete" and v["reason"].startswith(out_of_time["reason"]) and v["at_s"] == 40.0
+
+    bad = [(r["index"], r["violations"], r["min_margin_m"], r["verdict"]) for r in sweep_rows
+           if r["violations"] or not (r["verdict"]["status"] == "ok" or cut_short(r["verdict"]))
+           or not r["min_margin_m"] > 0.0]
+    assert not bad, f"(trial, violating steps, min margin [m], verdict): {bad}"
     assert all(r["sim_time_s"] == pytest.approx(SWEEP_DURATION_S, abs=0.011) or r["completed"] for r in sweep_rows)
     holds = [tuple(r["windows_s"][0]) for r in sweep_rows]
     assert len(set(holds)) == N_SWEEP and max(b - a for a, b in holds) > 12.0  # the holds did vary
-    json.dumps(sweep_rows)  # JSON-ready
+    json.dumps(sweep_rows, allow_nan=False)  # strict JSON
 
 
 def test_process_pool_gives_the_in_process_rows(base_stuck, sweep_rows):
@@ -263,16 +270,27 @@ def test_without_ray_the_error_says_what_to_install(base_stuck, monkeypatch):
 
 
 def _row(index: int, violations: int = 0, margin: float = 0.1, completed: bool = True, fault=None) -> dict:
+    if violations:
+        verdict = Verdict("violated", "the wrist left the workspace", 1.0)
+    elif fault:
+        verdict = Verdict("fault", fault, 1.0)
+    else:
+        verdict = Verdict("ok", None, None) if completed else Verdict("incomplete", "not finished", 1.0)
     return {"index": index, "seed": index, "base_dx_m": 0.0, "base_dy_m": 0.0, "base_dyaw_deg": 0.0,
             "violations": violations, "min_margin_m": margin, "completed": completed, "progress_fraction": 1.0,
-            "sim_time_s": 1.0, "fault": fault}
+            "max_rho_A_m": 0.1, "max_rho_B_m": 0.1, "max_path_error_m": 0.01, "sim_time_s": 1.0,
+            "verdict": verdict.as_dict()}
+
+
+def _exit(rows) -> int:
+    return Verdict(**aggregate(rows)["verdict"]).exit_status
 
 
 def test_exit_status_ranks_violations_then_faults_then_incomplete():
-    assert exit_status([_row(0), _row(1)]) == 0
-    assert exit_status([_row(0), _row(1, completed=False)]) == 1
-    assert exit_status([_row(0, completed=False, fault="boom"), _row(1, completed=False)]) == 3
-    assert exit_status([_row(0, completed=False, fault="boom"), _row(1, violations=5, margin=-0.01)]) == 1
+    assert _exit([_row(0), _row(1)]) == 0
+    assert _exit([_row(0), _row(1, completed=False)]) == 1
+    assert _exit([_row(0, completed=False, fault="boom"), _row(1, completed=False)]) == 3
+    assert _exit([_row(0, completed=False, fault="boom"), _row(1, violations=5, margin=-0.01)]) == 1
 
 
 def test_a_long_table_shows_the_worst_trials_first():
@@ -303,6 +321,7 @@ def test_cli_sweep_writes_the_table(tmp_path, capsys):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".tmp-")]  # written atomically
     lines = printed.splitlines()
     assert lines[0].startswith("trial") and len(lines) == 5 and "3 trials, 0 violating" in lines[-1]
+    assert table["aggregate"]["verdict"] == {"status": "ok", "reason": None, "at_s": None}
 
 
 def test_cli_sweep_of_the_paper_controller_violates(tmp_path, capsys):
@@ -312,7 +331,9 @@ def test_cli_sweep_of_the_paper_controller_violates(tmp_path, capsys):
     assert code == 1
     table = json.loads(out.read_text())
     assert table["aggregate"]["violating_trials"] == 2 and table["aggregate"]["min_margin_m"] < 0
-    assert "VIOLATED" in capsys.readouterr().out
+    printed = capsys.readouterr()
+    assert "VIOLATED" in printed.out and "the wrist left the workspace at t =" in printed.out
+    assert printed.err.splitlines()[-1].startswith("mmsim: 2 of 2 trials failed; worst: violated: the wrist left")
 
 
 def test_cli_sweep_exit_3_for_a_fault(tmp_path):
@@ -322,7 +343,8 @@ def test_cli_sweep_exit_3_for_a_fault(tmp_path):
     out = tmp_path / "trials.json"
     assert main(["sweep", str(path), "--trials", "1", "--workers", "1", "--duration", "3", "--out", str(out)]) == 3
     (row,) = json.loads(out.read_text())["trials"]
-    assert "simulation fault at t = 1.0" in row["fault"] and row["violations"] == 0
+    assert row["verdict"]["status"] == "fault" and "simulation fault at t = 1.0" in row["verdict"]["reason"]
+    assert row["violations"] == 0
 
 
 def test_cli_sweep_bad_input_exits_2(tmp_path, capsys):
@@ -339,4 +361,5 @@ def test_cli_sweep_in_a_subprocess_notes_missing_ranges_and_draws_no_progress_ba
                           capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert proc.returncode == 1, proc.stderr  # the path is not completed in 2 s
     assert "declares no [sweep] ranges" in proc.stderr and "\r" not in proc.stderr
-    assert len(proc.stdout.splitlines()) == 4
+    assert len(proc.stdout.splitlines()) == 4 + 2  # the table, the totals, a reason per failed trial
+    assert proc.stderr.splitlines()[-1].startswith("mmsim: 2 of 2 trials failed; worst: incomplete:")

@@ -1,14 +1,15 @@
 """The XR4000 + Puma560 MuJoCo model: file locations, names resolved to ids once, and the geometry
-constants read from the compiled model.
+constants and limits read from the compiled model.
 
 `Robot` is the physics wrapper of the three layers (robot, controller, runner): it exposes named
-quantities of an `MjData` (base pose, arm joints, site positions) and writes actuator commands, and it
-never steps the simulation.
+quantities of an `MjData` (base pose, arm joints, site positions), puts the robot at a start state and
+writes actuator commands, and it never steps the simulation.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from importlib import resources
 from pathlib import Path
@@ -18,16 +19,15 @@ import mujoco
 import numpy as np
 
 from mmsim.errors import ModelError
-from mmsim.kinematics import ArmGeometry
+from mmsim.model.kinematics import unicycle_to_planar
+from mmsim.model.spec import ARM_BODIES, ARM_JOINTS, BASE_JOINTS, JOINTS, ArmGeometry, RobotLimits
 
-BASE_JOINTS = ("base_x", "base_y", "base_yaw")
-ARM_JOINTS = ("j1", "j2", "j3", "j4", "j5", "j6")
-JOINTS = BASE_JOINTS + ARM_JOINTS
-SITES = ("shoulder", "wrist_center", "gripper")
 HOME_KEYFRAME = "home"
-# The arm bodies: link{i+1} sits in link{i} at Tz(d_i) Tx(a_i) Rx(alpha_i) (standard DH).
-ARM_BODIES = ("link1", "link2", "link3", "link4", "link5", "link6")
 DH_ALPHA_RAD = (math.pi / 2, 0.0, -math.pi / 2, math.pi / 2, -math.pi / 2)
+# The base's acceleration limits (models/xr4000_puma560/README.md): the per-axis force limits of the planar
+# joints would bend a step in the command, so commands are ramped at these rates [m/s^2], [rad/s^2].
+BASE_ACCEL_MAX = 1.0
+BASE_ALPHA_MAX = 3.0
 
 
 def model_dir() -> Path:
@@ -38,7 +38,7 @@ def model_dir() -> Path:
             return folder
     except ModuleNotFoundError:
         pass
-    return Path(__file__).resolve().parent.parent / "models" / "xr4000_puma560"
+    return Path(__file__).resolve().parents[2] / "models" / "xr4000_puma560"
 
 
 def scene_path() -> Path:
@@ -78,6 +78,7 @@ class Robot:
 
     model: mujoco.MjModel
     geometry: ArmGeometry
+    limits: RobotLimits
     qpos_adr: np.ndarray  # (9,) qpos addresses of base_x, base_y, base_yaw, j1..j6
     dof_adr: np.ndarray  # (9,) dof addresses, same order
     actuator_id: np.ndarray  # (9,) actuator ids, same order
@@ -106,9 +107,14 @@ class Robot:
             model.site_pos[ref], (0.0, 0.0, geometry.shoulder_height_m), atol=1e-12
         ):
             raise ModelError("site 'shoulder_base' must be on the base at the shoulder point (0, 0, deck + d1)")
+        ctrl_max = model.actuator_ctrlrange[actuators, 1]
+        limits = RobotLimits(v_max=float(min(ctrl_max[0], ctrl_max[1])), omega_max=float(ctrl_max[2]),
+                             accel_max=BASE_ACCEL_MAX, alpha_max=BASE_ALPHA_MAX,
+                             q_dot_max=tuple(float(v) for v in ctrl_max[3:]))
         return cls(
             model=model,
             geometry=geometry,
+            limits=limits,
             qpos_adr=np.array([model.jnt_qposadr[j] for j in joints]),
             dof_adr=np.array([model.jnt_dofadr[j] for j in joints]),
             actuator_id=np.array(actuators),
@@ -131,7 +137,11 @@ class Robot:
         """The six arm joint angles [rad]."""
         return data.qpos[self.qpos_adr[3:]]
 
-    def set_state(self, data: mujoco.MjData, base_pose: np.ndarray, arm_q: np.ndarray) -> None:
+    def home_arm_q(self) -> tuple[float, ...]:
+        """The six arm angles of the `home` keyframe [rad]."""
+        return tuple(float(v) for v in self.model.key_qpos[self.home_key][self.qpos_adr[3:]])
+
+    def set_state(self, data: mujoco.MjData, base_pose, arm_q) -> None:
         """Put the robot at a base pose and arm angles, at rest, and update kinematics."""
         data.qpos[self.qpos_adr[:3]] = base_pose
         data.qpos[self.qpos_adr[3:]] = arm_q
@@ -139,10 +149,34 @@ class Robot:
         mujoco.mj_kinematics(self.model, data)
         mujoco.mj_comPos(self.model, data)
 
+    def reset(self, data: mujoco.MjData, base_pose, arm_q=None) -> None:
+        """The start of a run: the `home` keyframe, then the base pose (x [m], y [m], yaw [rad]) and the arm
+        angles (None: home's) at rest, zero commands, and every derived quantity (sites, sensors) computed."""
+        mujoco.mj_resetDataKeyframe(self.model, data, self.home_key)
+        self.set_state(data, base_pose, self.home_arm_q() if arm_q is None else arm_q)
+        data.ctrl[:] = 0.0
+        mujoco.mj_forward(self.model, data)
+
+    @staticmethod
+    def actuator_commands(theta_B: float, v_B: float, omega_B: float, q_dot) -> list[float]:
+        """The nine velocity commands (JOINTS order) of a unicycle base command and six joint rates.
+
+        theta_B: the heading the base's wheels turn with [rad]; v_B [m/s], omega_B [rad/s] (paper eq. 3);
+        q_dot: j1..j6 [rad/s].
+        """
+        return [*unicycle_to_planar(theta_B, v_B, omega_B), *q_dot]
+
     def shoulder_wrist_distance(self, data: mujoco.MjData) -> float:
         """|wrist_center - shoulder| [m] from the sites of the last kinematics pass."""
         d = data.site_xpos[self.site_wrist] - data.site_xpos[self.site_shoulder]
         return float(math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]))
+
+
+@functools.lru_cache(maxsize=1)
+def shipped_robot() -> Robot:
+    """The shipped scene's Robot, compiled once per process (about 50 ms): its geometry and limits are what
+    the scenario loader checks a file against."""
+    return Robot.from_model(load_scene())
 
 
 def _arm_geometry(model: mujoco.MjModel, joint_ids: list[int]) -> ArmGeometry:

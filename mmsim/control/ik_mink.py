@@ -1,4 +1,6 @@
-"""The arm's joint velocities from mink's differential IK: the cross-check of (and alternative to) eq. 4.
+"""The arm's joint velocities from mink's differential IK: the cross-check of (and alternative to) eq. 4
+(`--ik mink`, and the check of `--ik both`). The one control module that uses MuJoCo: mink poses its own
+copy of the model, never the simulation's state.
 
 Every control tick `MinkArmIK.solve` poses a mink `Configuration` at the measured state and asks mink for
 the joint velocities that move the wrist centre by (r_A_dot - F) dt in one tick, where F is the wrist's
@@ -36,8 +38,10 @@ import mink
 import mujoco
 import numpy as np
 
-from mmsim import kinematics as kin
-from mmsim.robot import ARM_JOINTS, Robot
+from mmsim.control.ik import IKSolution, IKStrategy
+from mmsim.model import kinematics as kin
+from mmsim.model.robot import Robot
+from mmsim.model.spec import ARM_JOINTS
 
 # Levenberg-Marquardt damping of the solve, on every dof [unitless]: small enough not to bias J^-1.
 DAMPING_LM = 1e-12
@@ -114,7 +118,7 @@ class MinkArmIK:
         target = self._target.wxyz_xyz
         mujoco.mju_mat2Quat(target[:4], cfg.data.site_xmat[self.robot.site_wrist])
         F = kin.base_motion_term(self.robot.geometry, float(base_pose[2]), q[self._qadr_arm], v_B, omega_B)
-        target[4:] = cfg.data.site_xpos[self.robot.site_wrist] + (r_A_dot - F) * dt
+        target[4:] = cfg.data.site_xpos[self.robot.site_wrist] + (np.asarray(r_A_dot) - F) * dt
 
         v = mink.solve_ik(
             cfg,
@@ -130,3 +134,16 @@ class MinkArmIK:
         out[:] = v[self._dof_arm]
         return out
 
+
+class MinkIK(IKStrategy):
+    """`--ik mink`: eq. (4) solved by mink every tick (`MinkArmIK`), on its own copy of the model."""
+
+    name = "mink"
+
+    def __init__(self, model: mujoco.MjModel, robot: Robot, ctrl_dt: float):
+        self.solver, self.dt = MinkArmIK(model, robot), ctrl_dt
+        self._out = np.zeros(3)
+
+    def solve(self, observation, r_A_dot, v_B, omega_B) -> IKSolution:
+        out = self.solver.solve(observation.base_pose, observation.arm_q, r_A_dot, v_B, omega_B, self.dt, self._out)
+        return IKSolution((float(out[0]), float(out[1]), float(out[2])), False)

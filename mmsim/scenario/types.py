@@ -1,5 +1,5 @@
 """Scenario: everything one run needs, as frozen dataclasses. Loading and validating TOML files is
-`mmsim.scenario_file`; this module holds the types, their defaults and their units.
+`mmsim.scenario.loader`; this module holds the types, their defaults and their units.
 
 Units: metres, seconds, radians in these types (scenario files give angles in degrees, keys `*_deg`).
 """
@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import ClassVar
 
 from mmsim.paths import Path
 
@@ -87,7 +88,7 @@ class Start:
 
 @dataclasses.dataclass(frozen=True)
 class Guard:
-    """Parameters of the guarded controller (NOTES section 4)."""
+    """Parameters of the guarded controller (docs/paper.md, section 6)."""
 
     kappa: float = 5.0  # barrier rate [1/s]: h_dot >= -kappa h
     margin: float = 0.01  # [m] the filter keeps the wrist this far inside the checked bounds
@@ -101,6 +102,8 @@ class Guard:
 class BaseHold:
     """A safety behaviour sets the base command to zero in [start, end) [s]."""
 
+    kind: ClassVar[str] = "base_hold"  # the `type` of [[disturbances]], the name in recordings and plots
+    holds_robot: ClassVar[bool] = True  # while active, no progress along the path is expected (stalls)
     start: float
     end: float
 
@@ -109,6 +112,8 @@ class BaseHold:
 class Push:
     """An external force [N] on a body (`base` or `link1`..`link6`), world frame, in [start, end) [s]."""
 
+    kind: ClassVar[str] = "push"
+    holds_robot: ClassVar[bool] = True
     start: float
     end: float
     body: str
@@ -119,6 +124,8 @@ class Push:
 class OdometryNoise:
     """Gaussian noise (std) and a constant bias on the measured base pose in [start, end) [s]."""
 
+    kind: ClassVar[str] = "odometry_noise"
+    holds_robot: ClassVar[bool] = False
     start: float
     end: float
     sigma_xy: float = 0.0  # [m]
@@ -130,6 +137,8 @@ class OdometryNoise:
 class ActuatorWeakness:
     """A joint (`base` for the three planar joints, or `j1`..`j6`) delivers a fraction of its command."""
 
+    kind: ClassVar[str] = "actuator_weakness"
+    holds_robot: ClassVar[bool] = True
     start: float
     end: float
     joint: str
@@ -144,6 +153,8 @@ class Obstacle:
     taken away again. Outside its window it neither collides nor shows.
     """
 
+    kind: ClassVar[str] = "obstacle"
+    holds_robot: ClassVar[bool] = True  # while a timed one is there (a cart the robot waits for)
     name: str
     pos: tuple[float, float, float]
     size: tuple[float, float, float]
@@ -151,8 +162,21 @@ class Obstacle:
     start: float = 0.0
     end: float = math.inf
 
+    @property
+    def timed(self) -> bool:
+        """It appears or goes during the run (else it is part of the scene from start to end)."""
+        return self.start > 0.0 or math.isfinite(self.end)
+
+    @property
+    def quat_wxyz(self) -> tuple[float, float, float, float]:
+        """Its orientation as a unit quaternion (w, x, y, z): `yaw` about the world z axis."""
+        return (math.cos(0.5 * self.yaw), 0.0, 0.0, math.sin(0.5 * self.yaw))
+
 
 Disturbance = BaseHold | Push | OdometryNoise | ActuatorWeakness
+DISTURBANCE_TYPES = {cls.kind: cls for cls in (BaseHold, OdometryNoise, Push, ActuatorWeakness)}
+# Every name a disturbance window can have, in the order recordings and plots list them.
+WINDOW_KINDS = (*DISTURBANCE_TYPES, Obstacle.kind)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -189,4 +213,10 @@ class Scenario:
     disturbances: tuple[Disturbance, ...] = ()
     obstacles: tuple[Obstacle, ...] = ()
     completion_tolerance: float = 0.03  # [m] the wrist must come this close to the path's end
+    on_path_tolerance: float = 0.10  # [m] the wrist counts as on the path this close to it (progress)
+    stall_timeout: float = 10.0  # [s] no progress this long, with nothing holding the robot, ends the run
     sweep: Sweep = Sweep()
+
+    def windows(self) -> tuple:
+        """The disturbances and the timed obstacles: everything that acts in a window of time."""
+        return self.disturbances + tuple(ob for ob in self.obstacles if ob.timed)

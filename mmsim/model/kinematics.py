@@ -1,9 +1,10 @@
 """Analytic kinematics of the Puma560 position chain (joints 1-3) on a unicycle base.
 
-Pure functions: nothing here steps or even touches a simulation. The geometric constants come in an
-`ArmGeometry`, which `mmsim.robot` reads from the compiled MuJoCo model (they are never typed twice).
+Pure functions: nothing here steps or even touches a simulation (no MuJoCo import). The geometric
+constants come in an `ArmGeometry`, which `mmsim.model.robot` reads from the compiled MuJoCo model (they
+are never typed twice). The dextrous shell and the projected bounds are `mmsim.model.workspace`.
 
-Frames and conventions (NOTES.md sections 1-2):
+Frames and conventions (docs/paper.md, sections 1 and 2):
 - The arm frame is the base frame translated to the shoulder (the intersection of axes 1 and 2): x along
   the base heading, z up. Standard DH angles q = (q1, q2, q3) [rad].
 - With c1 = cos q1, s23 = sin(q2 + q3) and so on, the wrist centre relative to the shoulder is
@@ -22,37 +23,18 @@ so J_B = Rz(q1) J' and det J_B = -a2 (d4 c3 + a3 s3) rho. The inverse below is t
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
-
 import numpy as np
 
 from mmsim.errors import SingularJacobianError
+from mmsim.model.spec import ArmGeometry
+
+__all__ = ["ArmGeometry"]  # re-exported: the geometry every function here takes
 
 # Distances below which the inverse Jacobian is refused [m]. Shoulder: |rho|, the wrist centre's distance
 # from the plane through axis 1 that contains the d3 offset (J_B's 1/rho terms). Elbow: |d4 c3 + a3 s3|,
 # proportional to the sine of the angle by which the arm is short of straight (0.01 m is 1.3 degrees).
 SHOULDER_SINGULARITY_TOL_M = 0.01
 ELBOW_SINGULARITY_TOL_M = 0.01
-
-
-class ArmGeometry(NamedTuple):
-    """Puma560 standard DH constants of the position chain, and the joint limits. Lengths in [m]."""
-
-    a2: float
-    a3: float
-    d3: float
-    d4: float
-    shoulder_height_m: float  # shoulder above the floor, base frame z (deck height + d1)
-    q_min: tuple[float, ...]  # (6,) joint lower limits [rad]
-    q_max: tuple[float, ...]  # (6,) joint upper limits [rad]
-
-
-class Shell(NamedTuple):
-    """The dextrous shell of the wrist centre around the shoulder, [m]."""
-
-    P_min: float  # smallest shoulder-wrist distance over joint 3's range
-    P_max: float  # the straight arm (singular)
-    q3_straight: float  # joint 3 angle of the straight arm [rad]
 
 
 # --------------------------------------------------------------------------------------------------
@@ -194,7 +176,26 @@ def arm_joint_velocities(
     """
     if out is None:
         out = np.empty(3)
-    q1, q2, q3 = q[0], q[1], q[2]
+    out[0], out[1], out[2] = arm_joint_velocity_tuple(
+        geom, theta_B, (q[0], q[1], q[2]), (r_A_dot[0], r_A_dot[1], r_A_dot[2]), v_B, omega_B,
+        shoulder_tol_m=shoulder_tol_m, elbow_tol_m=elbow_tol_m)
+    return out
+
+
+def arm_joint_velocity_tuple(
+    geom: ArmGeometry,
+    theta_B: float,
+    q,
+    r_A_dot,
+    v_B: float,
+    omega_B: float,
+    *,
+    shoulder_tol_m: float = SHOULDER_SINGULARITY_TOL_M,
+    elbow_tol_m: float = ELBOW_SINGULARITY_TOL_M,
+) -> tuple[float, float, float]:
+    """`arm_joint_velocities` on Python floats, returning (q1_dot, q2_dot, q3_dot) [rad/s]: the control
+    loop's form (q and r_A_dot are sequences of floats; nothing but the tuple is allocated)."""
+    q1, q2, q3 = float(q[0]), float(q[1]), float(q[2])
     c1, s1 = math.cos(q1), math.sin(q1)
     rho, z, w, u = _planar_terms(geom, q2, q3)
     d3 = geom.d3
@@ -212,10 +213,7 @@ def arm_joint_velocities(
     D = geom.a2 * (geom.d4 * math.cos(q3) + geom.a3 * math.sin(q3))  # det of the (q2, q3) block
     x1 = b_t / rho
     rhs_r = b_r - d3 * x1
-    out[0] = x1
-    out[1] = (u * rhs_r + w * bz) / D
-    out[2] = (-rho * rhs_r - z * bz) / D
-    return out
+    return x1, (u * rhs_r + w * bz) / D, (-rho * rhs_r - z * bz) / D
 
 
 def _check_singular(geom: ArmGeometry, rho: float, q3: float, shoulder_tol: float, elbow_tol: float) -> None:
@@ -258,60 +256,10 @@ def _rot_z(theta: float) -> np.ndarray:
 # Base
 
 
-def unicycle_to_planar(theta_B: float, v_B: float, omega_B: float, out: np.ndarray | None = None) -> np.ndarray:
-    """Paper eq. (3): (v_B [m/s], omega_B [rad/s]) to the planar joints' (x_dot, y_dot, yaw_dot). Shape (3,)."""
-    if out is None:
-        out = np.empty(3)
-    out[0] = v_B * math.cos(theta_B)
-    out[1] = v_B * math.sin(theta_B)
-    out[2] = omega_B
-    return out
-
-
-# --------------------------------------------------------------------------------------------------
-# Dextrous workspace
-
-
-def shell_distance(geom: ArmGeometry, q3: float) -> float:
-    """P(q3): shoulder-wrist distance [m]. P^2 = a2^2 + a3^2 + d3^2 + d4^2 + 2 a2 (a3 c3 - d4 s3)."""
-    a2, a3, d3, d4 = geom.a2, geom.a3, geom.d3, geom.d4
-    return math.sqrt(a2 * a2 + a3 * a3 + d3 * d3 + d4 * d4 + 2.0 * a2 * (a3 * math.cos(q3) - d4 * math.sin(q3)))
-
-
-def dextrous_shell(geom: ArmGeometry) -> Shell:
-    """P_min and P_max of the wrist centre over joint 3's range [m] (no margins: P_max is singular)."""
-    a2, a3, d3, d4 = geom.a2, geom.a3, geom.d3, geom.d4
-    L = math.hypot(a3, d4)
-    # a3 c3 - d4 s3 = L cos(q3 + beta): largest at q3 = -beta, smallest at pi - beta (mod 2 pi).
-    beta = math.atan2(d4, a3)
-    q3_straight = -beta
-    P_max = math.sqrt((a2 + L) ** 2 + d3 * d3)
-    lo, hi = geom.q_min[2], geom.q_max[2]
-    candidates = [lo, hi]
-    for k in range(-2, 3):
-        q = math.pi - beta + 2.0 * math.pi * k
-        if lo <= q <= hi:
-            candidates.append(q)
-    P_min = min(shell_distance(geom, q) for q in candidates)
-    return Shell(P_min=P_min, P_max=P_max, q3_straight=q3_straight)
-
-
-def shoulder_singularity_radius(geom: ArmGeometry, margin_m: float = 0.0) -> float:
-    """Horizontal shoulder-wrist distance at which rho = 0 (it is d3), plus a margin [m]."""
-    return geom.d3 + margin_m
-
-
-def projected_bounds(P_lo: float, P_hi: float, dz: float, r_singular: float) -> tuple[float, float]:
-    """[R_min, R_max] of the horizontal shoulder-wrist distance, at height dz above the shoulder [m].
-
-    Corrected Sec. 3 (NOTES section 3): R^2 in [max(r_singular^2, P_lo^2 - dz^2), P_hi^2 - dz^2].
-    Raises ValueError when the height is out of reach (|dz| >= P_hi, or the interval is empty).
-    """
-    r_max_sq = P_hi * P_hi - dz * dz
-    r_min_sq = max(r_singular * r_singular, P_lo * P_lo - dz * dz)
-    if r_max_sq <= r_min_sq:
-        raise ValueError(f"height {dz:+.3f} m from the shoulder is out of the arm's reach")
-    return math.sqrt(r_min_sq), math.sqrt(r_max_sq)
+def unicycle_to_planar(theta_B: float, v_B: float, omega_B: float) -> tuple[float, float, float]:
+    """Paper eq. (3): (v_B [m/s], omega_B [rad/s]) at heading theta_B [rad] to the planar joints'
+    (x_dot [m/s], y_dot [m/s], yaw_dot [rad/s])."""
+    return v_B * math.cos(theta_B), v_B * math.sin(theta_B), omega_B
 
 
 # --------------------------------------------------------------------------------------------------
@@ -319,7 +267,7 @@ def projected_bounds(P_lo: float, P_hi: float, dz: float, r_singular: float) -> 
 
 
 def paper_angles(q: np.ndarray) -> np.ndarray:
-    """The paper's (alpha1, alpha2, alpha3) from standard DH q [rad] (zero offsets; NOTES section 1)."""
+    """The paper's (alpha1, alpha2, alpha3) from standard DH q [rad] (zero offsets; docs/paper.md section 1)."""
     return np.array([q[0], -q[1], -(q[2] + math.pi / 2.0)])
 
 

@@ -1,4 +1,4 @@
-"""Motion coordination of the two virtual vehicles (paper Sec. 3.3), with NOTES section 3's corrections.
+"""Motion coordination of the two virtual vehicles (paper Sec. 3.3), corrected (docs/paper.md, section 3).
 
 All angles [rad], distances [m], in the world's horizontal plane. Scalar functions on floats: they are
 called every control tick.
@@ -40,12 +40,14 @@ def S_BA(cos_base: float, rho_r: float, R_max: float, mu_B: float, width: float)
     return 1.0 - sgn(cos_base) * math.exp(-mu_B * soft_sign(R_max - rho_r, width))
 
 
-def S_AB(cos_arm: float, rho_r: float, R_min: float, mu_A: float) -> float:
+def S_AB(cos_arm: float, rho_r: float, R_min: float, mu_A: float, printed_sign: bool = False) -> float:
     """Gripper coordination term (corrected sign); cos_arm = cos(Delta_r - theta_Ar).
 
-    Makes rho_r_dot >= 0 inside R_min: the arm's contribution is -|r_A'| cos_arm s_A_dot.
+    Makes rho_r_dot >= 0 inside R_min: the arm's contribution is -|r_A'| cos_arm s_A_dot. printed_sign:
+    the printed 1 + sgn{...} e^{...}, which speeds the reference toward the base inside R_min.
     """
-    return 1.0 - sgn(cos_arm) * math.exp(mu_A * (R_min - rho_r))
+    term = sgn(cos_arm) * math.exp(mu_A * (R_min - rho_r))
+    return 1.0 + term if printed_sign else 1.0 - term
 
 
 def rho_r_rate_terms(

@@ -12,12 +12,13 @@ Drawn on a `Figure` with the Agg canvas: no pyplot, no global backend change, sa
 from __future__ import annotations
 
 import math
-import os
-import tempfile
+
+import numpy as np
 
 from mmsim.errors import MmsimError
-from mmsim.result import Result
-from mmsim.scenario import Scenario
+from mmsim.output.files import write_atomic
+from mmsim.output.result import Result
+from mmsim.scenario.types import Scenario
 
 FIGSIZE_IN = (15.0, 9.0)  # width, height [inch]; the PNG is FIGSIZE_IN * dpi pixels
 PATH_SAMPLES = 500
@@ -41,7 +42,10 @@ def plot_result(result: Result, scenario: Scenario, out_png: str, dpi: int = 100
     fig = Figure(figsize=FIGSIZE_IN, dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
     grid = fig.add_gridspec(5, 2, width_ratios=(1.1, 1.0), height_ratios=(1, 1, 1, 0.8, 0.8))
-    tm, t = result.telemetry, result.t
+    t = result.t
+    nan = np.full(t.size, np.nan)
+    tm = {name: result.telemetry.get(name, nan) for name in
+          ("x_Bd", "y_Bd", "rho_B", "rho_A", "rho_r", "R_min", "R_max", "S_BA", "S_AB", "v_B", "omega_B")}
     status = "completed" if result.completed else f"{result.progress_fraction:.0%} of the path"
     if result.interrupted:
         status += ", interrupted"
@@ -96,8 +100,7 @@ def plot_result(result: Result, scenario: Scenario, out_png: str, dpi: int = 100
     a5.plot(t, tm["omega_B"], label="omega_B [rad/s]")
     a5.set(xlabel="t [s]", title="base commands")
     for a in axes:
-        timed_obstacles = [ob for ob in scenario.obstacles if ob.start > 0.0 or math.isfinite(ob.end)]
-        for d in (*scenario.disturbances, *timed_obstacles):
+        for d in scenario.windows():
             a.axvspan(d.start, min(d.end, t[-1] if t.size else d.end), color="orange", alpha=0.12, lw=0)
         if not math.isnan(result.completed_at):
             a.axvline(result.completed_at, color="0.3", lw=0.8, ls=":")
@@ -106,15 +109,6 @@ def plot_result(result: Result, scenario: Scenario, out_png: str, dpi: int = 100
     for a in axes[:-1]:
         a.tick_params(labelbottom=False)
 
-    folder = os.path.dirname(os.path.abspath(out_png))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=dpi)
-        os.replace(tmp, out_png)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_atomic(out_png, lambda f: fig.savefig(f, format="png", dpi=dpi))
     return out_png
 

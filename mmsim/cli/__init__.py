@@ -1,0 +1,92 @@
+"""The `mmsim` command line (also `python -m mmsim`): `run`, `check` and `sweep`.
+
+Exit status: 0 success; 1 the workspace was violated or the run failed its task (the reason is the last
+line printed); 2 bad input (usage, a scenario file, a controller that does not exist), with a one-line
+message; 3 a simulation fault, with the simulated time; 130 interrupted (Ctrl-C or SIGTERM: the recording
+and the summary are finished first).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from mmsim.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, Parser, nonneg_int, positive_float,
+                              positive_int)
+
+CONTROLLER_HELP = ("guarded (default): the paper's controller with the workspace safety filter, the reference "
+                   "governor and separation regulation; paper: the paper's algorithm with its printed errors "
+                   "corrected (docs/paper.md); printed: the algorithm exactly as printed, errors included; "
+                   "MODULE:CLASS: your own subclass of mmsim.control.Controller (docs/controllers.md)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from mmsim.control.registry import IK_NAMES
+
+    parser = Parser(
+        prog="mmsim",
+        description="Coordinated trajectory following for an XR4000 base with a Puma560 arm, on MuJoCo.",
+        epilog="Exit status: 0 success, 1 workspace violated or task failed, 2 bad input, "
+        "3 simulation fault, 130 interrupted.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+
+    def controller_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--controller", default="guarded", metavar="NAME|MODULE:CLASS", help=CONTROLLER_HELP)
+        p.add_argument("--ik", choices=IK_NAMES, default="analytic",
+                       help="arm joint velocities from the analytic inverse Jacobian (default), from mink, or "
+                       "both (control with the analytic inverse, solve with mink every tick, report the difference)")
+        p.add_argument("--duration", type=positive_float, metavar="S",
+                       help="simulated seconds (default: the scenario's duration)")
+
+    run = sub.add_parser("run", help="run one scenario headless", description="Run one scenario headless.")
+    run.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file (see scenarios/README.md)")
+    run.add_argument("--rrd", metavar="OUT.rrd", help="record to a rerun .rrd file (open it with `rerun OUT.rrd`)")
+    run.add_argument("--spawn", action="store_true", help="open a rerun viewer and stream to it")
+    run.add_argument("--connect", nargs="?", const="", metavar="URL",
+                     help="stream to a running rerun viewer (default URL: rerun's default)")
+    run.add_argument("--plot", metavar="OUT.png", help="draw the paper's Figures 3 and 4 (needs matplotlib)")
+    run.add_argument("--summary", metavar="OUT.json", help="write the summary JSON here (atomically)")
+    run.add_argument("--seed", type=nonneg_int, metavar="N", help="random seed (default: the scenario's)")
+    run.add_argument("--quiet", action="store_true",
+                     help="no progress bar and no closing summary (a failed run still says why)")
+    controller_options(run)
+
+    check = sub.add_parser("check", help="run scenarios and fail if any violates the workspace",
+                           description="Run the shipped scenarios (or those named); exit 1 if any violates the "
+                           "workspace or does not complete its path.")
+    check.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="scenario files (default: all shipped)")
+    controller_options(check)
+
+    sweep = sub.add_parser("sweep", help="randomized trials of one scenario",
+                           description="Randomized trials over the ranges the scenario's [sweep] table declares.")
+    sweep.add_argument("scenario", metavar="SCENARIO.toml")
+    sweep.add_argument("--trials", type=positive_int, required=True, metavar="N", help="number of trials")
+    sweep.add_argument("--workers", type=positive_int, metavar="K",
+                       help="worker processes (default: the number of CPUs)")
+    sweep.add_argument("--seed", type=nonneg_int, default=0, metavar="S", help="seed of the trial draws (default 0)")
+    sweep.add_argument("--out", metavar="TRIALS.json", help="per-trial table as JSON (default: print only)")
+    sweep.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
+                       help="run the trials on a Ray cluster (extra `cluster`); a local Ray runtime without ADDRESS")
+    controller_options(sweep)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from mmsim.cli.check_command import check
+    from mmsim.cli.run_command import run
+    from mmsim.cli.sweep_command import sweep
+    from mmsim.errors import MmsimError, ScenarioError, UsageError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return {"run": run, "check": check, "sweep": sweep}[args.command](args)
+    except (ScenarioError, UsageError) as err:
+        sys.stderr.write(f"mmsim: {err}\n")
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        sys.stderr.write("mmsim: interrupted\n")
+        return EXIT_INTERRUPTED
+    except MmsimError as err:
+        sys.stderr.write(f"mmsim: {err}\n")
+        return EXIT_FAILED

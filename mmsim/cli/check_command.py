@@ -1,0 +1,45 @@
+"""`mmsim check [SCENARIO ...]`: run scenarios and fail if any violates the workspace or fails its task."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from mmsim.cli.common import EXIT_INTERRUPTED, say_why, sigterm_as_interrupt
+from mmsim.output.verdict import worst
+
+
+def shipped_scenarios() -> list[Path]:
+    """The shipped scenario files: scenarios/ beside models/ (repository or installed package data)."""
+    from mmsim.model.robot import model_dir
+
+    return sorted((model_dir().parent.parent / "scenarios").glob("*.toml"))
+
+
+def check(args: argparse.Namespace) -> int:
+    from mmsim.scenario.loader import load_scenario, with_overrides
+    from mmsim.sim.runner import Runner
+
+    paths = [Path(p) for p in args.scenarios] or shipped_scenarios()
+    scenarios = [with_overrides(load_scenario(p), duration=args.duration) for p in paths]  # all, before running
+    runners = [Runner(sc, controller=args.controller, ik=args.ik) for sc in scenarios]  # every input checked first
+    sigterm_as_interrupt()
+    verdicts = []
+    for sc, runner in zip(scenarios, runners):
+        result = runner.run()
+        summary, v = result.summary(), result.verdict
+        verdicts.append(v)
+        ws, pr = summary["workspace"], summary["progress"]
+        margin = "n/a" if ws["min_margin_m"] is None else f"{ws['min_margin_m'] * 1000:7.1f} mm"
+        word = "ok" if v.status == "ok" else v.status.upper()
+        print(f"{word:11s} {sc.name:16s} violations {ws['violations']:6d}  min margin {margin}  "
+              f"path {100 * pr['fraction']:5.1f} %  {summary['sim_time_s']:6.1f} s")
+        if v.status != "ok":
+            print(f"            {v.reason}")
+        if v.exit_status == EXIT_INTERRUPTED:
+            break
+    total = worst(verdicts)
+    failed = sum(1 for v in verdicts if v.status != "ok")
+    if failed:
+        say_why(total, who=f"{failed} of {len(scenarios)} scenarios failed; worst: ")
+    return total.exit_status

@@ -1,0 +1,98 @@
+"""`mmsim sweep SCENARIO --trials N`: randomized trials, a table of the worst, and the per-trial JSON."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Sequence
+
+from mmsim.cli.common import check_output, say_why, sigterm_as_interrupt
+from mmsim.output.verdict import STATUSES, Verdict
+from mmsim.terminal import ProgressLine
+
+WORST_SHOWN = 10  # trials listed when there are more than TABLE_ALL
+TABLE_ALL = 20  # up to this many trials, the table lists every one
+REASONS_SHOWN = 10  # failing trials whose reason is printed
+
+_COLUMNS = (("trial", 5), ("seed", 10), ("dx mm", 7), ("dy mm", 7), ("dyaw deg", 8), ("violations", 10),
+            ("margin mm", 9), ("path %", 6), ("sim s", 6))
+HEADER = " ".join(f"{name:>{width}s}" for name, width in _COLUMNS) + "  status"
+
+
+def _line(row: dict) -> str:
+    margin = "n/a" if row["min_margin_m"] is None else f"{1000 * row['min_margin_m']:.1f}"
+    values = (f"{row['index']:d}", f"{row['seed']:d}", f"{1000 * row['base_dx_m']:+.1f}",
+              f"{1000 * row['base_dy_m']:+.1f}", f"{row['base_dyaw_deg']:+.1f}", f"{row['violations']:d}",
+              margin, f"{100 * row['progress_fraction']:.1f}", f"{row['sim_time_s']:.1f}")
+    status = row["verdict"]["status"]
+    return " ".join(f"{v:>{w}s}" for v, (_, w) in zip(values, _COLUMNS)) + f"  {'ok' if status == 'ok' else status.upper()}"
+
+
+def _rank(row: dict) -> tuple:
+    """Worst first: by the verdicts' precedence, then the smallest margin."""
+    margin = row["min_margin_m"]
+    return (STATUSES.index(row["verdict"]["status"]), margin if margin is not None else -math.inf)
+
+
+def format_table(rows: Sequence[dict]) -> list[str]:
+    """Every trial, or, beyond TABLE_ALL of them, the WORST_SHOWN worst."""
+    if len(rows) <= TABLE_ALL:
+        return [HEADER] + [_line(r) for r in rows]
+    return [f"the {WORST_SHOWN} worst of {len(rows)} trials:", HEADER] + [_line(r) for r in sorted(rows, key=_rank)[:WORST_SHOWN]]
+
+
+def sweep(args: argparse.Namespace) -> int:
+    from mmsim.output.files import write_json_atomic
+    from mmsim.scenario.loader import load_scenario, with_overrides
+    from mmsim.scenario.types import Sweep
+    from mmsim.sweep import aggregate, draw_trials, run_trials, window_names
+
+    check_output(args.out, "--out")
+    scenario = with_overrides(load_scenario(args.scenario), duration=args.duration)
+    if scenario.sweep == Sweep():
+        sys.stderr.write(f"mmsim: note: {args.scenario} declares no [sweep] ranges; the trials differ only "
+                         "in their noise seed\n")
+    trials = draw_trials(scenario, args.trials, args.seed)
+    bar = ProgressLine(lambda done, total: f"sweep: {done:.0f} / {total:.0f} trials")
+    sigterm_as_interrupt()
+    wall0 = time.perf_counter()
+    try:
+        rows = run_trials(scenario, trials, controller=args.controller, ik=args.ik, workers=args.workers,
+                          ray_address=args.ray, progress=bar)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - wall0
+    totals = aggregate(rows)
+    verdict = Verdict(**totals["verdict"])
+
+    def mm(x):
+        return "n/a" if x is None else f"{1000 * x:.1f} mm"
+
+    def m(x):
+        return "n/a" if x is None else f"{x:.3f} m"
+
+    print("\n".join(format_table(rows)))
+    print(f"{scenario.name} [{args.controller}, ik {args.ik}], seed {args.seed}: {len(rows)} trials, "
+          f"{totals['violating_trials']} violating, {totals['faulted_trials']} faulted, "
+          f"{totals['incomplete_trials']} incomplete, {totals['completed_trials']} completed; min margin "
+          f"{mm(totals['min_margin_m'])}, worst rho_A {m(totals['worst_max_rho_A_m'])}, rho_B "
+          f"{m(totals['worst_max_rho_B_m'])}, path error {mm(totals['worst_max_path_error_m'])}; {wall:.1f} s wall")
+    failing = sorted((r for r in rows if r["verdict"]["status"] != "ok"), key=_rank)
+    for row in failing[:REASONS_SHOWN]:
+        print(f"  trial {row['index']}: {row['verdict']['status']}: {row['verdict']['reason']}")
+    if args.out:
+        sw = scenario.sweep
+        write_json_atomic(args.out, {
+            "scenario": scenario.name, "source": scenario.source, "controller": args.controller,
+            "ik": args.ik, "seed": args.seed, "n_trials": len(rows), "duration_s": scenario.duration,
+            "ray": args.ray is not None, "wall_time_s": wall, "exit_status": verdict.exit_status,
+            "sweep": {"base_offset_xy_m": sw.base_offset_xy, "base_offset_yaw_deg": math.degrees(sw.base_offset_yaw),
+                      "disturbance_shift_s": sw.disturbance_shift,
+                      "disturbance_duration_scale": list(sw.disturbance_duration_scale),
+                      "disturbance_magnitude_scale": list(sw.disturbance_magnitude_scale)},
+            "windows": window_names(scenario), "aggregate": totals, "trials": rows})
+    if failing:
+        say_why(verdict, who=f"{len(failing)} of {len(rows)} trials failed; worst: ")
+    return verdict.exit_status

@@ -1,0 +1,77 @@
+"""Inverse kinematics strategies: joint rates of j1..j3 for a desired wrist-centre velocity, given the
+base's motion (paper eq. 4, q_dot = J^-1 (r_A_dot - F(v_B, omega_B))).
+
+A strategy is given to a controller when it is built (`ControllerSetup.ik`) and called once a tick:
+
+- `AnalyticIK` (`--ik analytic`): the closed-form inverse of `mmsim.model.kinematics`. Within the
+  singularity tolerances it does not invert: it reports the tick as singular and returns zero rates.
+- `MinkIK` (`--ik mink`, `mmsim.control.ik_mink`): mink's differential IK on MuJoCo, with the joint limits.
+- `ComparedIK` (`--ik both`): controls with the analytic answer, solves with mink too, and reports the
+  difference (mink minus analytic) as telemetry `ik_diff_qd1..3`.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import NamedTuple
+
+from mmsim.control.api import Observation
+from mmsim.errors import SingularJacobianError
+from mmsim.model import kinematics as kin
+from mmsim.model.spec import ArmGeometry
+
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+class IKSolution(NamedTuple):
+    """One tick's answer of an IK strategy."""
+
+    q_dot: tuple[float, float, float]  # j1..j3 [rad/s]
+    singular: bool  # the Jacobian was (near) singular this tick
+    telemetry: tuple[float, ...] = ()  # one value per name of the strategy's telemetry_fields
+
+
+class IKStrategy(abc.ABC):
+    """Base of the IK strategies. `name` is what `--ik` calls it and what the summary reports."""
+
+    name: str = ""
+    telemetry_fields: tuple[str, ...] = ()
+
+    @abc.abstractmethod
+    def solve(self, observation: Observation, r_A_dot: tuple[float, float, float], v_B: float,
+              omega_B: float) -> IKSolution:
+        """j1..j3 rates that give the wrist centre the world velocity r_A_dot [m/s] while the base moves at
+        (v_B [m/s], omega_B [rad/s]), at the measured state of `observation`."""
+
+
+class AnalyticIK(IKStrategy):
+    """The closed-form J^-1 (eq. 4); zero rates, flagged singular, within the singularity tolerances."""
+
+    name = "analytic"
+
+    def __init__(self, geometry: ArmGeometry):
+        self.geometry = geometry
+
+    def solve(self, observation, r_A_dot, v_B, omega_B) -> IKSolution:
+        try:
+            q_dot = kin.arm_joint_velocity_tuple(self.geometry, observation.base_pose[2], observation.arm_q,
+                                                 r_A_dot, v_B, omega_B)
+        except SingularJacobianError:
+            return IKSolution(_ZERO3, True)
+        return IKSolution(q_dot, False)
+
+
+class ComparedIK(IKStrategy):
+    """Controls with `primary` (analytic) and solves the same eq. (4) with `check` (mink) every tick."""
+
+    name = "both"
+    telemetry_fields = ("ik_diff_qd1", "ik_diff_qd2", "ik_diff_qd3")
+
+    def __init__(self, primary: IKStrategy, check: IKStrategy):
+        self.primary, self.check = primary, check
+
+    def solve(self, observation, r_A_dot, v_B, omega_B) -> IKSolution:
+        a = self.primary.solve(observation, r_A_dot, v_B, omega_B)
+        b = self.check.solve(observation, r_A_dot, v_B, omega_B).q_dot
+        qa = a.q_dot
+        return IKSolution(qa, a.singular, (b[0] - qa[0], b[1] - qa[1], b[2] - qa[2]))

@@ -1,0 +1,42 @@
+"""A run's verdict: its status, the one sentence that says why, and when. One precedence of causes for
+`mmsim run`, `check` and `sweep`, and the exit status each status maps to.
+
+Precedence, first to last: interrupted (the run was cut short by Ctrl-C or SIGTERM: nothing after that
+was simulated), violated (the workspace was left: the property CI asserts, reported even if the run went
+on to fail otherwise), fault (the simulation diverged), incomplete (the path was not finished: stalled,
+blocked, or out of time), ok.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import NamedTuple
+
+STATUSES = ("interrupted", "violated", "fault", "incomplete", "ok")  # in order of precedence
+EXIT_STATUS = {"ok": 0, "violated": 1, "incomplete": 1, "fault": 3, "interrupted": 130}
+
+
+class Verdict(NamedTuple):
+    status: str  # one of STATUSES
+    reason: str | None  # one sentence naming the cause; None when ok
+    at_s: float | None  # simulated time of the cause [s]; None when ok
+
+    @property
+    def exit_status(self) -> int:
+        return EXIT_STATUS[self.status]
+
+    def as_dict(self) -> dict:
+        return {"status": self.status, "reason": self.reason, "at_s": self.at_s}
+
+
+OK = Verdict("ok", None, None)
+
+
+def decide(causes: Iterable[Verdict]) -> Verdict:
+    """The cause of highest precedence (the earliest of equal status); OK when there is none."""
+    return min(causes, key=lambda v: (STATUSES.index(v.status), v.at_s if v.at_s is not None else 0.0), default=OK)
+
+
+def worst(verdicts: Iterable[Verdict]) -> Verdict:
+    """The verdict of a set of runs (check, sweep): the one of highest precedence."""
+    return min(verdicts, key=lambda v: STATUSES.index(v.status), default=OK)

@@ -1,0 +1,277 @@
+"""Scenario files: TOML in, validated `Scenario` out. The schema is scenarios/README.md.
+
+`parse_scenario` checks the schema (types, ranges, keys); it knows nothing of the robot and never compiles
+a model. `load_scenario` reads a file (or a shipped scenario by name), parses it and then checks it against
+the robot (`mmsim.scenario.feasibility`: the arm reaches the path, the start is safe, the speeds are
+possible). Every problem raises `ScenarioError(file, field, message)`, field the dotted TOML key. Files give
+angles in degrees (keys `*_deg`); the dataclasses hold radians.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+from collections.abc import Callable
+from pathlib import Path as FilePath
+
+from mmsim.errors import PathError, ScenarioError
+from mmsim.model.spec import ARM_BODIES, ARM_JOINTS
+from mmsim.paths import Arc, FigureEight, Line, Path, Polyline, Sine, Spline
+from mmsim.scenario.toml_table import REQUIRED, Table, numbers
+from mmsim.scenario.types import (ActuatorWeakness, BaseHold, Disturbance, Gains, Guard, Obstacle, OdometryNoise,
+                                  Push, Rates, Scenario, Start, Sweep, Workspace)
+
+MAX_SIM_DT_S = 0.005  # [s] larger physics steps are not stable with this model
+DT_REL_TOL = 1e-9  # ctrl_dt / sim_dt must be within this (relative) of an integer
+MIN_HORIZONTAL_SPEED = 1e-6  # the paper's virtual vehicle divides by |(p', q')|
+# [s] simulated time is a double with sim_dt resolution; beyond this the step would lose digits.
+MAX_DURATION_S = 1e8
+
+
+def _rates(t: Table) -> Rates:
+    rates = numbers(t, Rates)
+    if rates.sim_dt > MAX_SIM_DT_S:
+        t.fail("sim_dt", f"must be <= {MAX_SIM_DT_S} s for a stable simulation, got {rates.sim_dt} s")
+    steps = round(rates.ctrl_dt / rates.sim_dt)
+    if steps < 1 or abs(steps * rates.sim_dt - rates.ctrl_dt) > DT_REL_TOL * rates.ctrl_dt:
+        t.fail("ctrl_dt", f"must be a whole multiple of rates.sim_dt = {rates.sim_dt} s, got {rates.ctrl_dt} s")
+    if rates.log_dt < rates.ctrl_dt:
+        t.fail("log_dt", f"must be >= rates.ctrl_dt = {rates.ctrl_dt} s, got {rates.log_dt} s")
+    return rates
+
+
+def _gains(t: Table, rates: Rates) -> Gains:
+    gains = numbers(t, Gains, nonnegative={"coordination_width"})
+    if gains.R_min >= gains.R_max:
+        t.fail("R_min", f"must be < gains.R_max = {gains.R_max} m, got {gains.R_min} m")
+    for key in ("k_A", "k_B"):
+        k = getattr(gains, key)
+        if k * rates.ctrl_dt >= 1.0:
+            t.fail(key, f"{key} * rates.ctrl_dt must be < 1 for a stable sampled loop, "
+                        f"got {k} * {rates.ctrl_dt} = {k * rates.ctrl_dt:.3g}")
+    return gains
+
+
+def _workspace(t: Table) -> Workspace:
+    ws = numbers(t, Workspace, nonnegative={"shoulder_margin"})
+    if ws.P_min >= ws.P_max:
+        t.fail("P_min", f"must be < workspace.P_max = {ws.P_max} m, got {ws.P_min} m")
+    return ws
+
+
+def _guard(t: Table, gains: Gains) -> Guard:
+    guard = numbers(t, Guard, nonnegative={"margin", "joint_limit_margin"})
+    if guard.R_d is not None and not gains.R_min < guard.R_d < gains.R_max:
+        t.fail("R_d", f"must lie in (gains.R_min, gains.R_max) = ({gains.R_min}, {gains.R_max}) m, "
+                      f"got {guard.R_d} m")
+    return guard
+
+
+# --- the path -------------------------------------------------------------------------------------
+
+
+def _circle(t: Table) -> Arc:
+    sweep = -2.0 * math.pi if t.flag("clockwise", False) else 2.0 * math.pi
+    return Arc(t.vec("center", 2), t.num("radius"), math.radians(t.num("start_angle_deg", 0.0)), sweep, t.num("z"))
+
+
+# type -> (its keys besides `type`, builder)
+_PATHS: dict[str, tuple[tuple[str, ...], Callable[[Table], Path]]] = {
+    "line": (("start", "end"), lambda t: Line(t.vec("start", 3), t.vec("end", 3))),
+    "arc": (("center", "radius", "start_angle_deg", "sweep_deg", "z", "z_end"),
+            lambda t: Arc(t.vec("center", 2), t.num("radius"), math.radians(t.num("start_angle_deg")),
+                          math.radians(t.num("sweep_deg")), t.num("z"), t.num("z_end", None))),
+    "circle": (("center", "radius", "z", "start_angle_deg", "clockwise"), _circle),
+    "sine": (("start", "heading_deg", "length", "amplitude", "wavelength", "z"),
+             lambda t: Sine(t.vec("start", 2), math.radians(t.num("heading_deg")), t.num("length"),
+                            t.num("amplitude"), t.num("wavelength"), t.num("z"))),
+    "figure_eight": (("center", "half_width", "half_height", "z", "heading_deg", "start_angle_deg", "laps"),
+                     lambda t: FigureEight(t.vec("center", 2), t.num("half_width"), t.num("half_height"),
+                                           t.num("z"), math.radians(t.num("heading_deg", 0.0)),
+                                           math.radians(t.num("start_angle_deg", 0.0)), t.num("laps", 1.0))),
+    "spline": (("waypoints",), lambda t: Spline(t.points("waypoints", 3))),
+    "polyline": (("waypoints", "corner_radius"),
+                 lambda t: Polyline(t.points("waypoints", 3), t.num("corner_radius"))),
+}
+# Constructor parameters whose TOML key differs.
+_PATH_PARAM_KEYS = {"sweep_rad": "sweep_deg", "start_angle_rad": "start_angle_deg", "heading_rad": "heading_deg",
+                    "z_start": "z"}
+
+
+def _path(t: Table) -> Path:
+    kind = t.choice("type", _PATHS)
+    keys, build = _PATHS[kind]
+    t.allow(("type",) + keys)
+    try:
+        path = build(t)
+    except PathError as e:  # names the constructor's parameter: map it to the file's key
+        key = _PATH_PARAM_KEYS.get(e.parameter, e.parameter)
+        if key not in keys:
+            raise ScenarioError(t.source, t.prefix, str(e)) from None
+        t.fail(key if e.index is None else f"{key}[{e.index}]", e.message)
+    if path.min_horizontal_speed() <= MIN_HORIZONTAL_SPEED:
+        raise ScenarioError(t.source, t.prefix, "the path's horizontal speed |(dx/ds, dy/ds)| vanishes somewhere; "
+                            "the virtual vehicle needs it > 0")
+    return path
+
+
+# --- start, disturbances, obstacles ---------------------------------------------------------------
+
+
+def _pose(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """(x, y, yaw_deg) -> (x, y, yaw_rad)."""
+    return (v[0], v[1], math.radians(v[2]))
+
+
+def _start(t: Table, path: Path) -> Start:
+    arm_deg = t.vec("arm_deg", 6, None)
+    s_A = t.num("s_A", 0.0, ge=0.0)
+    if s_A > path.s_end:
+        t.fail("s_A", f"must be in [0, s_end = {path.s_end:.4g}] of the path, got {s_A}")
+    return Start(base_pose=_pose(t.vec("base", 3, (0.0, 0.0, 0.0))),
+                 arm_q=None if arm_deg is None else tuple(math.radians(a) for a in arm_deg),
+                 base_reference=t.vec("base_reference", 2, None), s_A=s_A)
+
+
+_DISTURBANCE_KEYS: dict[str, tuple[tuple[str, ...], Callable]] = {
+    BaseHold.kind: ((), lambda t, w: BaseHold(*w)),
+    Push.kind: (("body", "force"),
+                lambda t, w: Push(*w, body=t.choice("body", ("base",) + ARM_BODIES), force=t.vec("force", 3))),
+    OdometryNoise.kind: (("sigma_xy", "sigma_yaw_deg", "bias"),
+                         lambda t, w: OdometryNoise(*w, sigma_xy=t.num("sigma_xy", 0.0, ge=0.0),
+                                                    sigma_yaw=math.radians(t.num("sigma_yaw_deg", 0.0, ge=0.0)),
+                                                    bias=_pose(t.vec("bias", 3, (0.0, 0.0, 0.0))))),
+    ActuatorWeakness.kind: (("joint", "fraction"),
+                            lambda t, w: ActuatorWeakness(*w, joint=t.choice("joint", ("base",) + ARM_JOINTS),
+                                                          fraction=t.num("fraction", ge=0.0, le=1.0))),
+}
+
+
+def _window(t: Table, start_default: object = REQUIRED, end_default: object = REQUIRED) -> tuple[float, float]:
+    start, end = t.num("start", start_default, ge=0.0), t.num("end", end_default)
+    if end <= start:
+        t.fail("end", f"must be > start = {start} s, got {end} s")
+    return start, end
+
+
+def _disturbance(t: Table) -> Disturbance:
+    kind = t.choice("type", _DISTURBANCE_KEYS)
+    keys, build = _DISTURBANCE_KEYS[kind]
+    t.allow(("type", "start", "end") + keys)
+    return build(t, _window(t))
+
+
+def _obstacles(tables: list[Table]) -> tuple[Obstacle, ...]:
+    seen: dict[str, str] = {}
+    out = []
+    for i, t in enumerate(tables):
+        t.allow(("name", "center", "half_size", "yaw_deg", "start", "end"))
+        name = t.text("name", f"obstacle_{i}")
+        if not name:
+            t.fail("name", "must not be empty")
+        if name in seen:
+            t.fail("name", f"duplicate obstacle name {name!r} (also {seen[name]})")
+        seen[name] = t.prefix
+        start, end = _window(t, 0.0, math.inf)
+        out.append(Obstacle(name=name, pos=t.vec("center", 3), size=t.vec("half_size", 3, gt=0.0),
+                            yaw=math.radians(t.num("yaw_deg", 0.0)), start=start, end=end))
+    return tuple(out)
+
+
+def _sweep(t: Table) -> Sweep:
+    t.allow(("base_offset_xy", "base_offset_yaw_deg", "disturbance_shift", "disturbance_duration_scale",
+             "disturbance_magnitude_scale"))
+    scales = {}
+    for key in ("disturbance_duration_scale", "disturbance_magnitude_scale"):
+        lo, hi = t.vec(key, 2, (1.0, 1.0), ge=0.0)
+        if lo > hi:
+            t.fail(key, f"must be [lo, hi] with lo <= hi, got [{lo}, {hi}]")
+        scales[key] = (lo, hi)
+    return Sweep(base_offset_xy=t.num("base_offset_xy", 0.0, ge=0.0),
+                 base_offset_yaw=math.radians(t.num("base_offset_yaw_deg", 0.0, ge=0.0)),
+                 disturbance_shift=t.num("disturbance_shift", 0.0, ge=0.0), **scales)
+
+
+# --- entry points ---------------------------------------------------------------------------------
+
+_TOP_KEYS = ("name", "description", "duration", "seed", "completion_tolerance", "on_path_tolerance",
+             "stall_timeout", "rates", "path", "start", "gains", "workspace", "guard", "disturbances",
+             "obstacles", "sweep")
+
+
+def parse_scenario(text: str, source: str) -> Scenario:
+    """A Scenario from TOML text, schema checks only; source names the file in messages and Scenario.source."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(source, "", f"invalid TOML: {' '.join(str(e).split())}") from None
+    top = Table(source, "", data, _TOP_KEYS)
+    d = {f.name: f.default for f in dataclasses.fields(Scenario)}
+    rates = _rates(top.sub("rates", None))
+    gains = _gains(top.sub("gains", None), rates)
+    path = _path(top.sub("path", None, required=True))
+    return Scenario(
+        name=top.text("name", FilePath(source).stem), source=source, path=path,
+        duration=top.num("duration", d["duration"], gt=0.0, le=MAX_DURATION_S),
+        seed=top.integer("seed", d["seed"], ge=0), description=top.text("description", ""),
+        start=_start(top.sub("start", ("base", "arm_deg", "base_reference", "s_A")), path),
+        gains=gains, workspace=_workspace(top.sub("workspace", None)), rates=rates,
+        guard=_guard(top.sub("guard", None), gains),
+        disturbances=tuple(_disturbance(t) for t in top.array("disturbances")),
+        obstacles=_obstacles(top.array("obstacles")),
+        completion_tolerance=top.num("completion_tolerance", d["completion_tolerance"], gt=0.0),
+        on_path_tolerance=top.num("on_path_tolerance", d["on_path_tolerance"], gt=0.0),
+        stall_timeout=top.num("stall_timeout", d["stall_timeout"], gt=0.0, le=MAX_DURATION_S),
+        sweep=_sweep(top.sub("sweep", None)))
+
+
+def read_scenario(path: str | os.PathLike) -> Scenario:
+    """Read and parse a scenario file (schema checks only); problems raise ScenarioError naming the file."""
+    source = os.fspath(path)
+    try:
+        raw = FilePath(source).read_bytes()
+    except FileNotFoundError:
+        raise ScenarioError(source, "", "file not found") from None
+    except IsADirectoryError:
+        raise ScenarioError(source, "", "is a directory, not a scenario file") from None
+    except OSError as e:
+        raise ScenarioError(source, "", f"cannot read the file: {e.strerror or e}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ScenarioError(source, "", f"not UTF-8 text (byte {e.start})") from None
+    return parse_scenario(text, source)
+
+
+def load_scenario(path: str | os.PathLike, robot=None) -> Scenario:
+    """Read, parse and check a scenario file against the robot (default: the shipped model's).
+
+    robot: anything with `geometry` and `limits` (a `mmsim.model.robot.Robot`). Every problem raises
+    ScenarioError naming the file and the field.
+    """
+    from mmsim.scenario.feasibility import check_scenario
+
+    scenario = read_scenario(path)
+    if robot is None:
+        from mmsim.model.robot import shipped_robot
+
+        robot = shipped_robot()
+    check_scenario(scenario, robot.geometry, robot.limits)
+    return scenario
+
+
+def with_overrides(scenario: Scenario, duration: float | None = None, seed: int | None = None) -> Scenario:
+    """The scenario with the command line's --duration [s] and --seed, where given."""
+    changes: dict[str, object] = {}
+    if duration is not None:
+        if not (math.isfinite(duration) and 0.0 < duration <= MAX_DURATION_S):
+            raise ScenarioError(scenario.source, "duration",
+                                f"override must be in (0, {MAX_DURATION_S:g}] s, got {duration}")
+        changes["duration"] = float(duration)
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ScenarioError(scenario.source, "seed", f"override must be an integer >= 0, got {seed!r}")
+        changes["seed"] = seed
+    return dataclasses.replace(scenario, **changes)

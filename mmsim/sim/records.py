@@ -1,0 +1,90 @@
+"""Records of a run that grow with what was simulated (never preallocated for the whole duration).
+
+- `GrowingRows`: per-tick rows; the capacity doubles when full (in place where the allocator can, so the
+  peak is not two copies) and the array is trimmed to its length at the end.
+- `StepStats`: the per-physics-step workspace check. The runner writes the sensor's vector (wrist minus
+  shoulder, base axes) of every step into a block; each full block is reduced exactly, in float64 (the
+  violation count, the first violation, the extremes), and stored as float32 distances.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+STEP_BLOCK = 8192  # physics steps reduced at a time
+FIRST_CAPACITY = 4096  # rows before the first growth
+
+
+class GrowingRows:
+    """A (capacity, width) array filled row by row; `rows()` returns the filled part."""
+
+    def __init__(self, width: int, dtype=np.float64, capacity: int = FIRST_CAPACITY):
+        self.a = np.empty((max(1, capacity), width), dtype=dtype)
+        self.n = 0
+
+    def reserve(self, k: int) -> None:
+        """Make room for k more rows."""
+        need = self.n + k
+        if need > self.a.shape[0]:
+            self.a.resize((max(need, 2 * self.a.shape[0]), self.a.shape[1]), refcheck=False)
+
+    def extend(self, block: np.ndarray) -> None:
+        self.reserve(block.shape[0])
+        self.a[self.n:self.n + block.shape[0]] = block
+        self.n += block.shape[0]
+
+    def rows(self) -> np.ndarray:
+        """The filled rows; the buffer is trimmed to them (no copy) and must not be appended to again."""
+        self.a.resize((self.n, self.a.shape[1]), refcheck=False)
+        return self.a
+
+
+class StepStats:
+    """The exact per-step statistics of the shoulder-wrist distance against [P_min, P_max] [m]."""
+
+    def __init__(self, P_min: float, P_max: float, block: int = STEP_BLOCK):
+        self.P_min, self.P_max = P_min, P_max
+        self.block = np.full((block, 3), np.nan)  # the runner writes rows [0, fill)
+        self.fill = 0
+        self.distances = GrowingRows(2, np.float32)  # (distance, horizontal distance) per step
+        self.steps = 0
+        self.violations = 0
+        self.first_violation: tuple[int, float] | None = None  # (step index, distance [m])
+        self.min_distance = self.min_horizontal = math.inf
+        self.max_distance = -math.inf
+
+    def room(self, k: int) -> None:
+        """Reduce the block if fewer than k rows are free in it."""
+        if self.fill + k > self.block.shape[0]:
+            self.reduce()
+
+    def rollback(self, k: int) -> None:
+        """Forget the last k rows written (a diverged control period)."""
+        self.fill = max(0, self.fill - k)
+
+    def reduce(self) -> None:
+        rel = self.block[:self.fill]
+        P = np.sqrt(np.einsum("ij,ij->i", rel, rel))
+        horizontal = np.hypot(rel[:, 0], rel[:, 1])
+        if P.size:
+            bad = ~((P >= self.P_min) & (P <= self.P_max))  # NaN counts as outside
+            n_bad = int(np.count_nonzero(bad))
+            if n_bad and self.first_violation is None:
+                i = int(np.argmax(bad))
+                self.first_violation = (self.steps + i, float(P[i]))
+            self.violations += n_bad
+            self.min_distance = min(self.min_distance, float(np.min(P)))
+            self.max_distance = max(self.max_distance, float(np.max(P)))
+            self.min_horizontal = min(self.min_horizontal, float(np.min(horizontal)))
+            self.distances.extend(np.column_stack([P, horizontal]))
+        self.steps += P.size
+        self.fill = 0
+
+    @property
+    def min_margin(self) -> float:
+        """Smallest distance to either bound [m] (negative when violated); NaN before any step."""
+        if self.steps == 0:
+            return math.nan
+        return min(self.min_distance - self.P_min, self.P_max - self.max_distance)

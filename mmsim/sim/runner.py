@@ -1,0 +1,269 @@
+"""The runner: owns time, the MuJoCo state, the disturbances and the records; the controller only computes.
+
+Physics runs every `sim_dt`, the controller every `ctrl_dt` (a whole number of physics steps). After every
+physics step the actual shoulder-wrist distance, from MuJoCo's own `wrist_from_shoulder` sensor (never the
+controller's belief), is checked against the scenario's workspace bounds [P_min, P_max]. The wrist's
+progress along the path is measured from its actual position too (`mmsim.paths.tracking`).
+
+    result = Runner(scenario).run()          # reset(), tick() until done, finish()
+
+A run ends when its duration is over, 1 s after the wrist reached the path's end, when it stalls (no
+progress along the path for `stall_timeout` while no disturbance holds the robot back), when the physics
+diverges, or when it is interrupted (Ctrl-C, SIGTERM). Every `run()` starts from a clean state (the home
+keyframe, the start pose, the seed's random stream, the disturbance schedule), so running a Runner twice
+gives the same result twice.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import mujoco
+import numpy as np
+
+from mmsim.control.api import ControllerSetup, Observation
+from mmsim.control.registry import check_ik, controller_class, controller_name, make_ik
+from mmsim.errors import SimulationFault
+from mmsim.model import workspace as wsp
+from mmsim.model.robot import Robot, load_scene
+from mmsim.model.spec import JOINTS
+from mmsim.output.frames import Frame, Recorder, RunContext
+from mmsim.output.result import Result
+from mmsim.paths.tracking import PathSamples, ProgressTracker, distance_to_path
+from mmsim.scenario.feasibility import check_scenario
+from mmsim.scenario.types import Scenario
+from mmsim.sim.disturbances import DisturbanceSchedule, add_obstacles
+from mmsim.sim.ending import Ending, stall_reason, verdict_of
+from mmsim.sim.records import GrowingRows, StepStats
+
+# After the wrist reaches the path's end, the run goes on this long for it to settle [s].
+SETTLE_AFTER_COMPLETION_S = 1.0
+PROGRESS_EVERY_TICKS = 50
+_DIVERGED = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                                   mujoco.mjtWarning.mjWARN_BADQVEL))
+
+
+class Runner:
+    """One closed-loop run of a scenario (see the module docstring).
+
+    controller: a name (`guarded`, `paper`, `printed`), a `MODULE:CLASS` reference or a `Controller`
+    subclass; ik: `analytic`, `mink` or `both`; recorder: a `mmsim.output.frames.Recorder` or None;
+    progress(t, duration) is called every 50 ticks; seed: overrides the scenario's.
+    Raises UsageError for a controller or IK that does not exist, ScenarioError for a scenario the robot
+    cannot run.
+    """
+
+    def __init__(self, scenario: Scenario, controller="guarded", ik: str = "analytic",
+                 recorder: Recorder | None = None, progress: Callable[[float, float], None] | None = None,
+                 seed: int | None = None):
+        self.ik_name = check_ik(ik)
+        controller_cls = controller_class(controller)
+        self.controller_name = controller_name(controller)
+        self.scenario, self.recorder, self.progress = scenario, recorder, progress
+        self.seed = scenario.seed if seed is None else seed
+        self.model = load_scene(lambda spec: add_obstacles(spec, scenario.obstacles))
+        self.model.opt.timestep = scenario.rates.sim_dt
+        self.robot = Robot.from_model(self.model)
+        check_scenario(scenario, self.robot.geometry, self.robot.limits)
+        self.data = mujoco.MjData(self.model)
+        ik_strategy = make_ik(ik, self.model, self.robot, scenario.rates.ctrl_dt)
+        self.setup = ControllerSetup(scenario, self.robot.geometry, self.robot.limits, ik_strategy)
+        self.controller = controller_cls(self.setup)
+        self.disturbances = DisturbanceSchedule(scenario, self.robot)
+        self.shell = wsp.dextrous_shell(self.robot.geometry)
+        self.samples = PathSamples(scenario.path)
+        self.tracker = ProgressTracker(self.samples, scenario.on_path_tolerance, scenario.start.s_A,
+                                       scenario.completion_tolerance)
+
+    # ------------------------------------------------------------------------------------------
+    def run(self, duration: float | None = None) -> Result:
+        """Reset, tick until the run ends, and return its Result (duration [s]: None for the scenario's)."""
+        self.reset(duration)
+        previous = mujoco.get_mju_user_warning()  # MuJoCo's warnings go into the fault message, not stderr
+        mujoco.set_mju_user_warning(self._mujoco_messages.append)
+        try:
+            while self.tick():
+                pass
+        except KeyboardInterrupt:
+            self._ending.interrupted_at = self.data.time
+        except BaseException:
+            self._end_recording()  # keep what was recorded so far
+            raise
+        finally:
+            mujoco.set_mju_user_warning(previous)
+        return self.finish()
+
+    def reset(self, duration: float | None = None) -> None:
+        """Put the simulation, the disturbances, the controller and the records at the start of a run."""
+        sc, rb, d = self.scenario, self.robot, self.data
+        self.duration = sc.duration if duration is None else duration
+        self._n_ticks = round(self.duration / sc.rates.ctrl_dt)
+        rb.reset(d, sc.start.base_pose, sc.start.arm_q)
+        self.disturbances.reset(np.random.default_rng(self.seed), d)
+        self.tracker.reset(sc.start.s_A)
+        self._base_meas = np.zeros(3)
+        self._qadr_base, self._qadr_arm = _as_slice(rb.qpos_adr[:3]), _as_slice(rb.qpos_adr[3:])
+        self.controller.reset(self._observe(d.time))
+        self.telemetry_fields = tuple(self.controller.telemetry_fields)
+        n_fields = len(self.telemetry_fields)
+        self._tick_f64 = GrowingRows(7)  # t, actual base pose (3), actual wrist (3)
+        self._tick_f32 = GrowingRows(9 + n_fields, np.float32)  # actuator commands, telemetry
+        self._steps = StepStats(sc.workspace.P_min, sc.workspace.P_max)
+        self._clipped = [0] * 9
+        self._has_holds = bool(self.disturbances.hold_windows)
+        self._path_end = tuple(self.samples.points[-1].tolist())
+        self._ending = Ending()
+        self._next_log = 0.0
+        self._last_hold = -math.inf
+        self._n_sub = sc.rates.steps_per_tick
+        self._ctrl_lo, self._ctrl_hi = rb.ctrl_min.tolist(), rb.ctrl_max.tolist()
+        self._act = _as_slice(rb.actuator_id)
+        self._sensor = d.sensordata[rb.sensor_wrist_adr:rb.sensor_wrist_adr + 3]  # view, refreshed by mj_step
+        self._site_w = d.site_xpos[rb.site_wrist]
+        self._warnings = d.warning.number  # a view of MuJoCo's warning counters
+        self._mujoco_messages: list[str] = []
+        self._ticks = 0
+        self._wall0 = time.perf_counter()
+        self._frames = None
+        if self.recorder is not None:
+            self._frames = (d.xpos[1:], d.xquat[1:], d.xpos[rb.base_body])
+            self.recorder.begin(RunContext(sc, self.controller_name, self.ik_name, self.seed, self.model,
+                                           self.telemetry_fields, self.shell,
+                                           wsp.shoulder_singularity_radius(rb.geometry), rb.site_shoulder, rb.base_body,
+                                           float(d.xpos[rb.base_body][2])))
+
+    def _observe(self, t: float) -> Observation:
+        """The base pose estimate (odometry, possibly disturbed) and a copy of the joint angles at t."""
+        d, meas = self.data, self._base_meas
+        meas[:] = d.qpos[self._qadr_base]
+        self.disturbances.measure(t, meas)
+        return Observation(t, tuple(meas.tolist()), tuple(d.qpos[self._qadr_arm].tolist()))
+
+    def tick(self) -> bool:
+        """One control period: observe, control, disturb, step the physics; False once the run has ended."""
+        m, d, steps, n_sub = self.model, self.data, self._steps, self._n_sub
+        t = d.time
+        obs = self._observe(t)
+        out = self.controller.step(obs)
+        cmd = out.command
+        ctrl = self.robot.actuator_commands(obs.base_pose[2], cmd.v_B, cmd.omega_B, cmd.q_dot)
+        self.disturbances.command(t, ctrl, d)
+        lo, hi = self._ctrl_lo, self._ctrl_hi
+        for i in range(9):
+            c = ctrl[i]
+            if not lo[i] <= c <= hi[i]:
+                if c != c:  # NaN: a controller's bug, not something to drive with
+                    self._ending.fault = SimulationFault(t, f"the controller commanded NaN for {JOINTS[i]}")
+                    return False
+                ctrl[i] = lo[i] if c < lo[i] else hi[i]
+                self._clipped[i] += 1
+        d.ctrl[self._act] = ctrl
+
+        f64, f32, n = self._tick_f64, self._tick_f32, self._ticks
+        if n == f64.a.shape[0]:
+            f64.reserve(1)
+            f32.reserve(1)
+        row = f64.a[n]
+        row[0] = t
+        row[1:4] = d.qpos[self._qadr_base]
+        row32 = f32.a[n]
+        row32[:9] = ctrl
+        row32[9:] = out.telemetry
+        if steps.fill + n_sub > steps.block.shape[0]:
+            steps.reduce()
+        block, k0 = steps.block, steps.fill
+        sensor, site_w = self._sensor, self._site_w
+        for k in range(n_sub):
+            mujoco.mj_step(m, d)
+            block[k0 + k] = sensor  # sensors and sites hold the state this step started from
+            if k == 0:  # so after the first step they describe the state at t
+                row[4:7] = site_w
+                if self._frames is not None and t >= self._next_log - 1e-9:
+                    self._log(t, out.telemetry)
+        w = self._warnings
+        if w[_DIVERGED[0]] or w[_DIVERGED[1]] or w[_DIVERGED[2]] or not math.isfinite(d.qpos[0] + d.qvel[0]):
+            detail = " ".join(self._mujoco_messages[-1].split()) if self._mujoco_messages else "non-finite state"
+            self._ending.fault = SimulationFault(t, f"MuJoCo: {detail}")
+            return False  # this period's rows are not kept: the state they describe diverged
+        steps.fill = k0 + n_sub
+        self._ticks = f64.n = f32.n = n + 1
+
+        # Progress along the path, completion and stalls, from the actual wrist at t.
+        sc, tracker, ending = self.scenario, self.tracker, self._ending
+        x, y, z = row[4:7].tolist()
+        tracker.update(t, x, y, z)
+        if self._has_holds and self.disturbances.holding(t):
+            self._last_hold = t
+        if ending.completed_at != ending.completed_at:  # not completed yet (NaN)
+            if tracker.at_end:
+                ex, ey, ez = self._path_end
+                if math.sqrt((x - ex) ** 2 + (y - ey) ** 2 + (z - ez) ** 2) < sc.completion_tolerance:
+                    ending.completed_at = d.time
+            since = tracker.last_progress_t if tracker.last_progress_t > self._last_hold else self._last_hold
+            if t - since > sc.stall_timeout:
+                ending.stalled = (since, stall_reason(self, since))
+                return False
+        elif d.time >= ending.completed_at + SETTLE_AFTER_COMPLETION_S:
+            return False
+        if self.progress is not None and n % PROGRESS_EVERY_TICKS == 0:
+            self.progress(d.time, self.duration)
+        return n + 1 < self._n_ticks
+
+    def _log(self, t: float, telemetry: tuple[float, ...]) -> None:
+        xpos, xquat, base = self._frames
+        windows = self.disturbances.active(t)
+        self.recorder.frame(Frame(t, xpos, xquat, self._site_w, base, self._sensor, telemetry, windows))
+        self._next_log += self.scenario.rates.log_dt
+
+    def _end_recording(self) -> None:
+        if self.recorder is not None:
+            self.recorder.end()
+
+    def finish(self) -> Result:
+        """The last state's distance, the recording closed, and the Result."""
+        d, steps = self.data, self._steps
+        if self._ending.fault is None:  # the last state reached: its distance too
+            mujoco.mj_fwdPosition(self.model, d)
+            mujoco.mj_sensorPos(self.model, d)
+            steps.room(1)
+            steps.block[steps.fill] = self._sensor
+            steps.fill += 1
+        steps.reduce()
+        wall = time.perf_counter() - self._wall0
+        self._end_recording()
+        sc, ending, geom = self.scenario, self._ending, self.robot.geometry
+        ticks64, ticks32 = self._tick_f64.rows(), self._tick_f32.rows()
+        wrist = ticks64[:, 4:7]
+        distances = steps.distances.rows()
+        sim_dt = sc.rates.sim_dt
+        first = None if steps.first_violation is None else steps.first_violation[0] * sim_dt
+        end_time = (steps.steps - 1) * sim_dt
+        fraction = 1.0 if ending.completed_at == ending.completed_at else self.tracker.fraction
+        self.result = Result(
+            scenario=sc.name, controller=self.controller_name, ik=self.ik_name, seed=self.seed,
+            sim_dt=sim_dt, ctrl_dt=sc.rates.ctrl_dt,
+            t=ticks64[:, 0], telemetry={name: ticks32[:, 9 + i] for i, name in enumerate(self.telemetry_fields)},
+            base_pose=ticks64[:, 1:4], wrist=wrist, ctrl=ticks32[:, :9],
+            path_error=distance_to_path(self.samples, wrist).astype(np.float32),
+            P_step=distances[:, 0], horizontal_step=distances[:, 1],
+            P_min=sc.workspace.P_min, P_max=sc.workspace.P_max,
+            shell_P_min=self.shell.P_min, shell_P_max=self.shell.P_max,
+            shoulder_radius=wsp.shoulder_singularity_radius(geom), shoulder_height=geom.shoulder_height_m,
+            violations=steps.violations, min_margin=steps.min_margin, min_distance=steps.min_distance,
+            max_distance=steps.max_distance, min_horizontal=steps.min_horizontal, first_violation_s=first,
+            path_s_end=sc.path.s_end, progress_fraction=fraction, completed_at=ending.completed_at,
+            clipped=dict(zip(JOINTS, self._clipped)), wall_time_s=wall,
+            verdict=verdict_of(ending, steps, sim_dt, end_time, fraction),
+            fault=None if ending.fault is None else str(ending.fault),
+            fault_time_s=None if ending.fault is None else ending.fault.sim_time_s,
+            interrupted=ending.interrupted_at is not None)
+        return self.result
+
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """A slice for consecutive indices (a view, no copy when read), else the index array itself."""
+    if index.size and np.all(np.diff(index) == 1):
+        return slice(int(index[0]), int(index[-1]) + 1)
+    return index
