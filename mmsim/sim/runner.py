@@ -120,6 +120,7 @@ class Runner:
         self._n_sub = sc.rates.steps_per_tick
         self._ctrl_lo, self._ctrl_hi = rb.ctrl_min.tolist(), rb.ctrl_max.tolist()
         self._act = _as_slice(rb.actuator_id)
+        self._yaw_adr = int(rb.qpos_adr[2])
         self._sensor = d.sensordata[rb.sensor_wrist_adr:rb.sensor_wrist_adr + 3]  # view, refreshed by mj_step
         self._site_w = d.site_xpos[rb.site_wrist]
         self._warnings = d.warning.number  # a view of MuJoCo's warning counters
@@ -148,7 +149,9 @@ class Runner:
         obs = self._observe(t)
         out = self.controller.step(obs)
         cmd = out.command
-        ctrl = self.robot.actuator_commands(obs.base_pose[2], cmd.v_B, cmd.omega_B, cmd.q_dot)
+        # The base's wheels drive along its actual heading (a unicycle cannot move sideways, whatever the
+        # odometry believes): the unicycle command becomes world velocities with the simulated yaw.
+        ctrl = self.robot.actuator_commands(d.qpos[self._yaw_adr], cmd.v_B, cmd.omega_B, cmd.q_dot)
         self.disturbances.command(t, ctrl, d)
         lo, hi = self._ctrl_lo, self._ctrl_hi
         for i in range(9):
