@@ -1,7 +1,8 @@
-"""What a recorder receives from the runner: a narrow context once, then a frame per logging period.
+"""What a recorder receives from the runner: a narrow context once, then a frame every control tick.
 
-The runner calls `recorder.begin(context)`, `recorder.frame(frame)` every `Rates.log_dt` of simulated time
-and `recorder.end()` once, also when the run fails or is interrupted (so files are closed whole).
+The runner calls `recorder.begin(context)`, `recorder.frame(frame)` at every control tick (each recorder
+keeps its own rate: the rerun recorder logs every `Rates.log_dt`) and `recorder.end()` once, also when
+the run fails or is interrupted (so files are closed whole). `Recorders` hands the calls to several.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import mujoco
 import numpy as np
 
 from mmsim.model.workspace import Shell
-from mmsim.scenario.types import Scenario
+from mmsim.scenario.types import Rates, Scenario
 
 
 class RunContext(NamedTuple):
@@ -29,12 +30,14 @@ class RunContext(NamedTuple):
     shoulder_site: int  # site ids and the base body id in model
     base_body: int
     base_height_m: float  # the base body's origin above the floor
+    rates: Rates  # the scenario's physics, control and logging periods
 
 
 class Frame(NamedTuple):
     """The state at one logged time. The arrays are views of the simulation, valid during the call only."""
 
     t: float  # simulated time [s]
+    qpos: np.ndarray  # (nq,) the simulation's joint positions (a renderer can pose its own MjData with them)
     body_xpos: np.ndarray  # (nbody - 1, 3) every body but the world, world frame [m]
     body_xquat: np.ndarray  # (nbody - 1, 4) their orientations (w, x, y, z)
     wrist: np.ndarray  # (3,) wrist centre, world [m]
@@ -48,3 +51,28 @@ class Recorder(Protocol):
     def begin(self, context: RunContext) -> None: ...
     def frame(self, frame: Frame) -> None: ...
     def end(self) -> None: ...
+
+
+class Recorders:
+    """Several recorders as one: each call goes to every recorder, in order; end() reaches them all."""
+
+    def __init__(self, *recorders: Recorder):
+        self.recorders = tuple(recorders)
+
+    def begin(self, context: RunContext) -> None:
+        for r in self.recorders:
+            r.begin(context)
+
+    def frame(self, frame: Frame) -> None:
+        for r in self.recorders:
+            r.frame(frame)
+
+    def end(self) -> None:
+        errors = []
+        for r in self.recorders:
+            try:
+                r.end()
+            except Exception as err:  # close the others whole before reporting the first failure
+                errors.append(err)
+        if errors:
+            raise errors[0]

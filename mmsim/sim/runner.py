@@ -115,7 +115,6 @@ class Runner:
         self._has_holds = bool(self.disturbances.hold_windows)
         self._path_end = tuple(self.samples.points[-1].tolist())
         self._ending = Ending()
-        self._next_log = 0.0
         self._last_hold = -math.inf
         self._n_sub = sc.rates.steps_per_tick
         self._ctrl_lo, self._ctrl_hi = rb.ctrl_min.tolist(), rb.ctrl_max.tolist()
@@ -129,11 +128,11 @@ class Runner:
         self._wall0 = time.perf_counter()
         self._frames = None
         if self.recorder is not None:
-            self._frames = (d.xpos[1:], d.xquat[1:], d.xpos[rb.base_body])
+            self._frames = (d.qpos, d.xpos[1:], d.xquat[1:], d.xpos[rb.base_body])
             self.recorder.begin(RunContext(sc, self.controller_name, self.ik_name, self.seed, self.model,
                                            self.telemetry_fields, self.shell,
                                            wsp.shoulder_singularity_radius(rb.geometry), rb.site_shoulder, rb.base_body,
-                                           float(d.xpos[rb.base_body][2])))
+                                           float(d.xpos[rb.base_body][2]), sc.rates))
 
     def _observe(self, t: float) -> Observation:
         """The base pose estimate (odometry, possibly disturbed) and a copy of the joint angles at t."""
@@ -183,7 +182,7 @@ class Runner:
             block[k0 + k] = sensor  # sensors and sites hold the state this step started from
             if k == 0:  # so after the first step they describe the state at t
                 row[4:7] = site_w
-                if self._frames is not None and t >= self._next_log - 1e-9:
+                if self._frames is not None:
                     self._log(t, out.telemetry)
         w = self._warnings
         if w[_DIVERGED[0]] or w[_DIVERGED[1]] or w[_DIVERGED[2]] or not math.isfinite(d.qpos[0] + d.qvel[0]):
@@ -215,10 +214,9 @@ class Runner:
         return n + 1 < self._n_ticks
 
     def _log(self, t: float, telemetry: tuple[float, ...]) -> None:
-        xpos, xquat, base = self._frames
+        qpos, xpos, xquat, base = self._frames
         windows = self.disturbances.active(t)
-        self.recorder.frame(Frame(t, xpos, xquat, self._site_w, base, self._sensor, telemetry, windows))
-        self._next_log += self.scenario.rates.log_dt
+        self.recorder.frame(Frame(t, qpos, xpos, xquat, self._site_w, base, self._sensor, telemetry, windows))
 
     def _end_recording(self) -> None:
         if self.recorder is not None:

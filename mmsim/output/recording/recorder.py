@@ -100,9 +100,13 @@ class RerunRecorder:
         self._trail_end: dict[str, np.ndarray] = {}  # last point of each trail, where its next segment starts
         self._P_bounds = (sc.workspace.P_min, sc.workspace.P_max)
         self._r_singular = context.shoulder_radius
+        self._log_dt, self._next_log = context.rates.log_dt, 0.0
         self._last_send = time.perf_counter()
 
     def frame(self, f: Frame) -> None:
+        if f.t < self._next_log - 1e-9:  # the runner calls every tick; log every log_dt of simulated time
+            return
+        self._next_log += self._log_dt
         k = self._n
         self._t_ns[k] = round(f.t * 1e9)
         self._b_pos[k], self._b_quat[k] = f.body_xpos, f.body_xquat
