@@ -1,29 +1,41 @@
-"""Shared fixtures: one compiled scene for the session and a seeded random generator.
+"""Shared fixtures: one compiled scene for the session, the robot's constants without MuJoCo, and a seeded
+random generator.
 
-Random configurations come from MMSIM_TEST_SEED (default 0), so a failure can be replayed.
+Random configurations come from MMSIM_TEST_SEED (default 0), so a failure can be replayed. MuJoCo is
+imported only by the fixtures that need it: the pure-math tests (paths, coordination, the controllers on
+the `arm` fixture) run without it (tests/test_layers.py checks).
 """
 
 from __future__ import annotations
 
 import os
 
-import mujoco
 import numpy as np
 import pytest
 
-from mmsim.model.robot import Robot, load_scene
+from support import PUMA
 
 SEED = int(os.environ.get("MMSIM_TEST_SEED", "0"))
 
 
 @pytest.fixture(scope="session")
-def model() -> mujoco.MjModel:
+def model():
+    from mmsim.model.robot import load_scene
+
     return load_scene()
 
 
 @pytest.fixture(scope="session")
-def robot(model: mujoco.MjModel) -> Robot:
+def robot(model):
+    from mmsim.model.robot import Robot
+
     return Robot.from_model(model)
+
+
+@pytest.fixture(scope="session")
+def arm():
+    """The robot's geometry and limits as plain values (no MuJoCo); test_model checks the model agrees."""
+    return PUMA
 
 
 @pytest.fixture
@@ -31,7 +43,7 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(SEED)
 
 
-def random_arm_q(rng: np.random.Generator, robot: Robot, n: int) -> np.ndarray:
+def random_arm_q(rng: np.random.Generator, robot, n: int) -> np.ndarray:
     """(n, 6) joint angles uniform within the joint limits [rad]."""
     g = robot.geometry
     return rng.uniform(g.q_min, g.q_max, size=(n, 6))

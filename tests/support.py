@@ -3,16 +3,27 @@
 from __future__ import annotations
 
 import dataclasses
+import math
+from types import SimpleNamespace
 
 import numpy as np
 
 from mmsim.control.api import ControllerSetup, Observation
 from mmsim.control.coordinated import Coordination
 from mmsim.control.ik import AnalyticIK
+from mmsim.model.spec import ArmGeometry, RobotLimits
 from mmsim.paths import Line
 from mmsim.scenario.types import Gains, Guard, Scenario, Start, Workspace
 
 CTRL_DT = 0.01  # [s] the default control period
+# The robot's constants as the model README gives them (standard DH, Corke; joint limits Wang & Chen; the
+# assumed base and speed limits): `arm` fixture; tests/test_model.py checks the compiled model agrees.
+_LIMITS_DEG = ((-160, 160), (-45, 225), (-225, 45), (-110, 170), (-100, 100), (-266, 266))
+PUMA = SimpleNamespace(
+    geometry=ArmGeometry(a2=0.4318, a3=0.0203, d3=0.15005, d4=0.4318, shoulder_height_m=0.65 + 0.6718,
+                         q_min=tuple(math.radians(lo) for lo, _ in _LIMITS_DEG),
+                         q_max=tuple(math.radians(hi) for _, hi in _LIMITS_DEG)),
+    limits=RobotLimits(v_max=1.0, omega_max=1.5, accel_max=1.0, alpha_max=3.0, q_dot_max=(1.0, 1.0, 1.0, 2.0, 2.0, 2.0)))
 HOME_Q = np.array([0.0, 0.174533, -2.967060, 0.0, -0.349066, 0.0])  # the model's `home` keyframe [rad]
 HOME_WRIST = (0.55, -0.15, 0.95)  # [m] about where the home keyframe puts the wrist centre
 

@@ -43,10 +43,10 @@ PRINTED_ERROR_SHARE = 0.9
 CORRECTED_LATE_ERROR_RAD = 1e-6
 
 
-def _controller(robot, gains: Gains | None = None, path=None, kind: str = "paper") -> PaperController:
+def _controller(arm, gains: Gains | None = None, path=None, kind: str = "paper") -> PaperController:
     path = path if path is not None else Line((0.55, -0.15, 0.95), (5.55, -0.15, 0.95))
     cls = PaperController if kind == "paper" else GuardedController
-    return cls(make_setup(robot, path, gains=gains))
+    return cls(make_setup(arm, path, gains=gains))
 
 
 def _simulate_base(ctl, pose, ref, T_end, ref_velocity=None, S_BA=None, heading=0.0, printed=False):
@@ -85,9 +85,9 @@ def _simulate_base(ctl, pose, ref, T_end, ref_velocity=None, S_BA=None, heading=
 
 
 @pytest.mark.parametrize("k_B", [1.0, 2.0, 4.0], ids=lambda k: f"k_B={k}")
-def test_heading_error_decays_at_rate_k_B(robot, k_B):
+def test_heading_error_decays_at_rate_k_B(arm, k_B):
     """Eq. (10): dtheta_B = dtheta_B(0) exp(-k_B t), with the reference moving (0.15 m/s)."""
-    ctl = _controller(robot, Gains(k_B=k_B))
+    ctl = _controller(arm, Gains(k_B=k_B))
     sim = _simulate_base(ctl, pose=(-0.3, 0.2, 0.0), ref=(0.0, 0.0), T_end=3.0 / k_B, ref_velocity=(0.15, 0.0))
     t, dth = sim[:, 0], sim[:, 1]
     assert abs(dth[0]) > 0.5
@@ -103,25 +103,25 @@ HEADINGS = {"heading_29deg": 0.5, "heading_57deg": 1.0, "heading_115deg": 2.0}
 
 
 @pytest.mark.parametrize("h", HEADINGS.values(), ids=HEADINGS.keys())
-def test_printed_heading_law_leaves_a_large_error_the_corrected_one_removes(robot, h):
+def test_printed_heading_law_leaves_a_large_error_the_corrected_one_removes(arm, h):
     """docs/paper.md C1: omega_B = k_B dtheta + theta_Bd (an angle added to a rate) leaves the base turned
     away from its reference, by about |h| / (1 + k_B) on a straight reference of heading h; the corrected
     law (theta_Bd_dot) removes the error."""
     g = Gains()
     pose, ref_vel = (-0.1 * math.cos(h), -0.1 * math.sin(h), h), (0.15 * math.cos(h), 0.15 * math.sin(h))
-    printed = _simulate_base(_controller(robot, g), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel, printed=True)
-    corrected = _simulate_base(_controller(robot, g), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel)
+    printed = _simulate_base(_controller(arm, g), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel, printed=True)
+    corrected = _simulate_base(_controller(arm, g), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel)
     late = printed[:, 0] > 10.0
     assert np.min(np.abs(printed[late, 1])) >= PRINTED_ERROR_SHARE * abs(h) / (1.0 + g.k_B)
     assert np.max(np.abs(corrected[late, 1])) <= CORRECTED_LATE_ERROR_RAD
 
 
-def test_printed_heading_law_error_reaches_1_2_rad(robot):
+def test_printed_heading_law_error_reaches_1_2_rad(arm):
     """The number of docs/paper.md C1: on a reference heading 172 degrees the printed law leaves about 1.2 rad."""
     h = 3.0
     pose, ref_vel = (-0.1 * math.cos(h), -0.1 * math.sin(h), h), (0.15 * math.cos(h), 0.15 * math.sin(h))
-    printed = _simulate_base(_controller(robot), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel, printed=True)
-    corrected = _simulate_base(_controller(robot), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel)
+    printed = _simulate_base(_controller(arm), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel, printed=True)
+    corrected = _simulate_base(_controller(arm), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel)
     late = printed[:, 0] > 10.0
     assert np.max(np.abs(printed[late, 1])) == pytest.approx(1.2, abs=0.05)
     assert np.min(np.abs(printed[late, 1])) > 0.5
@@ -136,26 +136,26 @@ BASE_GAINS = {
 
 
 @pytest.mark.parametrize("g", BASE_GAINS.values(), ids=BASE_GAINS.keys())
-def test_straight_path_base_speed_tends_to_v_B0(robot, g):
+def test_straight_path_base_speed_tends_to_v_B0(arm, g):
     """Sec. 4.1 with S_BA = 1: c_B = exp(alpha_B v_B0 / gamma) makes v_B -> v_B0 and rho_B -> v_B0 / gamma
     (gamma rho = v_B0 c_B e^{-alpha_B rho} is solved by rho = v_B0 / gamma)."""
     assert g.c_B_value == pytest.approx(math.exp(g.alpha_B * g.v_B0 / g.gamma), rel=1e-15)
-    sim = _simulate_base(_controller(robot, g), (-0.3, 0.25, -0.5), (0.0, 0.0), 15.0, S_BA=1.0, heading=0.4)
+    sim = _simulate_base(_controller(arm, g), (-0.3, 0.25, -0.5), (0.0, 0.0), 15.0, S_BA=1.0, heading=0.4)
     assert sim[-1, 3] == pytest.approx(g.v_B0, rel=CONVERGED_REL_TOL)
     assert sim[-1, 2] == pytest.approx(g.v_B0 / g.gamma, rel=CONVERGED_REL_TOL)
     # Without the calibration (c_B = 1) the base runs slow: the calibration is what gives v_B0.
-    ctl = _controller(robot, dataclasses.replace(g, c_B=1.0))
+    ctl = _controller(arm, dataclasses.replace(g, c_B=1.0))
     uncalibrated = _simulate_base(ctl, (-0.3, 0.25, -0.5), (0.0, 0.0), 15.0, S_BA=1.0, heading=0.4)
     assert uncalibrated[-1, 3] < 0.95 * g.v_B0
 
 
 @pytest.mark.parametrize("S", ["S_BA=1", "S_BA=1+e^mu_B"])
 @pytest.mark.parametrize("g", BASE_GAINS.values(), ids=BASE_GAINS.keys())
-def test_base_tracking_error_obeys_eq_12(robot, g, S):
+def test_base_tracking_error_obeys_eq_12(arm, g, S):
     """Eq. (12): rho_B(t) <= e^{gamma (dth0^2 / k_B - t)} rho_B(0) + sup|S_BA| c_B v_B0 / gamma e^{gamma dth0^2 / k_B},
     with sup|S_BA| the S_BA driven (the paper's 1 + e^{mu_B} is the worst case)."""
     S_BA = 1.0 if S == "S_BA=1" else 1.0 + math.exp(g.mu_B)
-    sim = _simulate_base(_controller(robot, g), (-0.3, 0.25, -0.5), (0.0, 0.0), 15.0, S_BA=S_BA, heading=0.4)
+    sim = _simulate_base(_controller(arm, g), (-0.3, 0.25, -0.5), (0.0, 0.0), 15.0, S_BA=S_BA, heading=0.4)
     t, dth0, rho0 = sim[:, 0], sim[0, 1], sim[0, 2]
     grow = math.exp(g.gamma * dth0**2 / g.k_B)
     bound = np.exp(g.gamma * (dth0**2 / g.k_B - t)) * rho0 + S_BA * g.c_B_value * g.v_B0 / g.gamma * grow
@@ -168,11 +168,11 @@ def test_base_tracking_error_obeys_eq_12(robot, g, S):
 @pytest.mark.parametrize("kind", ["paper", "guarded"])
 @pytest.mark.parametrize("speed_A", [1.0, 1.7], ids=lambda s: f"speed_A={s}")
 @pytest.mark.parametrize("S_AB", [0.3, 1.0, 1.9], ids=lambda s: f"S_AB={s}")
-def test_gripper_reference_waits_as_its_tracking_error_grows(robot, kind, speed_A, S_AB):
+def test_gripper_reference_waits_as_its_tracking_error_grows(arm, kind, speed_A, S_AB):
     """s_A_dot falls with rho_A (exp(-alpha_A rho_A)) and equals S_AB c_A v_A0 / |r_A'| at rho_A = 0.
     The reference point sits at the home wrist, well inside the shell: the guarded governor does not bind."""
     g = Gains()
-    ctl = _controller(robot, g, kind=kind)
+    ctl = _controller(arm, g, kind=kind)
 
     def rate_at(r):
         c = coordination(x_Ad=0.55, y_Ad=-0.15, z_Ad=0.95, dp_A=speed_A, S_AB=S_AB, rho_A=r, speed_A=speed_A)
@@ -187,14 +187,14 @@ def test_gripper_reference_waits_as_its_tracking_error_grows(robot, kind, speed_
 
 
 @pytest.mark.parametrize("kind", ["paper", "guarded"])
-def test_stepping_with_a_displaced_arm_slows_the_gripper_reference(robot, kind):
+def test_stepping_with_a_displaced_arm_slows_the_gripper_reference(arm, kind):
     """Through `step`: the arm turned away from the path's start (joint 1) makes rho_A grow and s_A_dot fall."""
     g = Gains()
-    wrist = kin.wrist_in_world(robot.geometry, np.zeros(3), HOME_Q)
+    wrist = kin.wrist_in_world(arm.geometry, np.zeros(3), HOME_Q)
     path = Line(tuple(wrist), (wrist[0] + 3.0, wrist[1], wrist[2]))
     rows = []
     for dq1 in (0.0, 0.02, 0.05, 0.1, 0.2, 0.3):
-        ctl = _controller(robot, g, path, kind)
+        ctl = _controller(arm, g, path, kind)
         q = HOME_Q.copy()
         q[0] = dq1
         ctl.reset(observe(np.zeros(3), q))
@@ -208,11 +208,11 @@ def test_stepping_with_a_displaced_arm_slows_the_gripper_reference(robot, kind):
     np.testing.assert_allclose(s_A_dot, S_AB * g.c_A_value * np.exp(-g.alpha_A * rho_A) * g.v_A0, atol=RATE_TOL)
 
 
-def test_arm_calibration_gives_v_A0(robot):
+def test_arm_calibration_gives_v_A0(arm):
     """docs/paper.md C7 (Sec. 4.1, arm analogue): with S_AB = 1 on a straight path, c_A = exp(alpha_A v_A0 / k_A)
     makes an ideal arm (r_A_dot = k_A (r_Ad - r_A)) follow at v_A0, rho_A -> v_A0 / k_A."""
     g = Gains()
-    ctl = _controller(robot, g)
+    ctl = _controller(arm, g)
     path = Line((0.0, 0.0, 1.0), (50.0, 0.0, 1.0))
     pe = np.zeros((3, 3))
     s, r_A, v = 0.0, np.array([-0.05, 0.1, 1.0]), np.zeros(3)
@@ -229,12 +229,12 @@ def test_arm_calibration_gives_v_A0(robot):
 # --- the controller's step on synthetic states -----------------------------------------------------
 
 
-def _regular_states(robot, rng, n, inside_shell=True):
+def _regular_states(arm, rng, n, inside_shell=True):
     """(base pose, arm q) pairs away from the singularities and with the wrist inside the guarded shell."""
-    g, ws, guard = robot.geometry, Workspace(), Guard()
+    g, ws, guard = arm.geometry, Workspace(), Guard()
     r_cyl = wsp.shoulder_singularity_radius(g, ws.shoulder_margin + guard.margin)
     out = []
-    for base, q in zip(random_base_pose(rng, 8 * n), random_arm_q(rng, robot, 8 * n), strict=True):
+    for base, q in zip(random_base_pose(rng, 8 * n), random_arm_q(rng, arm, 8 * n), strict=True):
         e = kin.wrist_in_shoulder(g, q)
         ok = min(kin.singularity_measures(g, q)) > 0.05
         if inside_shell:
@@ -247,15 +247,15 @@ def _regular_states(robot, rng, n, inside_shell=True):
 
 
 @pytest.mark.parametrize("kind", ["paper", "guarded"])
-def test_zero_error_gives_zero_command(robot, rng, kind):
+def test_zero_error_gives_zero_command(arm, rng, kind):
     """Arm at its reference, base at its reference, the references at rest (end of the path): all nine
     commands are zero, and so are v_B and omega_B."""
-    for base, q in _regular_states(robot, rng, 100):
-        wrist = kin.wrist_in_world(robot.geometry, base, q)
+    for base, q in _regular_states(arm, rng, 100):
+        wrist = kin.wrist_in_world(arm.geometry, base, q)
         path = Line((wrist[0] - 1.0, wrist[1] + 0.5, wrist[2] - 0.05), tuple(wrist))
         start = Start(base_pose=tuple(base), base_reference=(base[0], base[1]), s_A=path.s_end)
         cls = PaperController if kind == "paper" else GuardedController
-        ctl = cls(make_setup(robot, path, start=start))
+        ctl = cls(make_setup(arm, path, start=start))
         ctl.reset(observe(base, q))
         tick = ctl.step(observe(base, q))
         np.testing.assert_allclose(tick.command.q_dot, 0.0, atol=ZERO_CMD_TOL)
@@ -265,24 +265,24 @@ def test_zero_error_gives_zero_command(robot, rng, kind):
         assert tm["s_A_dot"] == 0.0 and tm["s_B_dot"] == 0.0
 
 
-def test_step_realises_the_arm_and_base_laws(robot, rng):
+def test_step_realises_the_arm_and_base_laws(arm, rng):
     """Eq. (9) through eq. (4): J q_dot + F(v_B, omega_B) = k_A (r_Ad - r_A); the base command is the
     unicycle's (v_B, omega_B) (eq. 3); the wrist joints are held on their initial angles."""
     g = Gains()
-    for base, q in _regular_states(robot, rng, 100, inside_shell=False):
-        wrist = kin.wrist_in_world(robot.geometry, base, q)
+    for base, q in _regular_states(arm, rng, 100, inside_shell=False):
+        wrist = kin.wrist_in_world(arm.geometry, base, q)
         offset = rng.uniform(-0.1, 0.1, 3)
         start = wrist + offset
         path = Line(tuple(start), (start[0] + 2.0, start[1] - 1.0, start[2]))
         ref = base[:2] + rng.uniform(-0.2, 0.2, 2)
-        ctl = PaperController(make_setup(robot, path, gains=g, start=Start(base_pose=tuple(base),
+        ctl = PaperController(make_setup(arm, path, gains=g, start=Start(base_pose=tuple(base),
                                                                            base_reference=tuple(ref))))
         ctl.reset(observe(base, q))
         q_now = q + np.r_[0.0, 0.0, 0.0, rng.uniform(-0.1, 0.1, 3)]  # wrist joints moved since reset
         tick = ctl.step(observe(base, q_now))
         tm, cmd = telemetry(ctl, tick), tick.command
-        F = kin.base_motion_term(robot.geometry, base[2], q_now, cmd.v_B, cmd.omega_B)
-        J = kin.world_jacobian(robot.geometry, base[2], q_now)
+        F = kin.base_motion_term(arm.geometry, base[2], q_now, cmd.v_B, cmd.omega_B)
+        J = kin.world_jacobian(arm.geometry, base[2], q_now)
         np.testing.assert_allclose(J @ np.array(cmd.q_dot[:3]) + F, g.k_A * offset, atol=JQ_TOL)
         np.testing.assert_allclose(cmd.q_dot[3:], WRIST_HOLD_GAIN * (q[3:6] - q_now[3:6]), atol=1e-15)
         # First tick from rest: the acceleration limits bound the base command.
@@ -292,17 +292,17 @@ def test_step_realises_the_arm_and_base_laws(robot, rng):
         assert tm["rho_B"] == pytest.approx(math.hypot(*(ref - base[:2])), abs=1e-12)
 
 
-def test_telemetry_rate_terms_predict_rho_r(robot):
+def test_telemetry_rate_terms_predict_rho_r(arm):
     """The telemetry's base and arm terms of rho_r_dot add up to rho_r's change per tick, on a curved path;
     with the planner of Sec. 5.1 (eq. 13) the base reference always heads at the gripper reference, so
     cos(Delta_r - theta_Br) = -1 and the base term is -v_B0 s_B_dot (docs/paper.md, section 4)."""
     g = Gains()
     path = Arc((0.55, 1.35), 1.5, -math.pi / 2, math.pi, 0.95)
-    ctl = PaperController(make_setup(robot, path, gains=g, start=Start(base_reference=(-0.3, 0.4))))
+    ctl = PaperController(make_setup(arm, path, gains=g, start=Start(base_reference=(-0.3, 0.4))))
     obs = observe(np.zeros(3), HOME_Q)
     ctl.reset(obs)
     rows = []
-    for _ in range(600):  # the robot does not move: only the virtual vehicles do
+    for _ in range(600):  # the arm does not move: only the virtual vehicles do
         tm = telemetry(ctl, ctl.step(obs))
         rows.append((tm["rho_r"], tm["rho_r_dot_base"], tm["rho_r_dot_arm"], tm["s_B_dot"]))
     rho_r, base, arm, s_B_dot = np.array(rows).T

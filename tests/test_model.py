@@ -217,3 +217,15 @@ def test_workspace_sensor_is_the_wrist_from_the_shoulder_in_base_axes(model, rob
         world = data.site_xpos[robot.site_wrist] - data.site_xpos[robot.site_shoulder]
         c, s = math.cos(base[2]), math.sin(base[2])
         np.testing.assert_allclose(rel, [c * world[0] + s * world[1], -s * world[0] + c * world[1], world[2]], atol=1e-12)
+
+
+def test_the_pure_constants_of_the_tests_are_the_models(robot):
+    """tests/support.py's PUMA (what the MuJoCo-free tests use) is what the compiled model says."""
+    from support import PUMA
+
+    g, want = robot.geometry, PUMA.geometry
+    for name in ("a2", "a3", "d3", "d4", "shoulder_height_m"):
+        assert getattr(g, name) == pytest.approx(getattr(want, name), abs=1e-12), name
+    np.testing.assert_allclose(g.q_min, want.q_min, atol=1e-5)  # the file gives radians to 6 digits
+    np.testing.assert_allclose(g.q_max, want.q_max, atol=1e-5)
+    assert robot.limits == PUMA.limits

@@ -261,11 +261,16 @@ class CoordinatedController(Controller):
         return Tick(Command(v_B, omega_B, q_dot6), telemetry)
 
     def _limit_base(self, v: float, omega: float) -> tuple[float, float, float]:
-        """Clip (v_B, omega_B) to the base's speed limits and ramp them at its acceleration limits."""
-        lim, dt = self.limits, self.dt
-        v_c = max(-lim.v_max, min(lim.v_max, v))
-        w_c = max(-lim.omega_max, min(lim.omega_max, omega))
-        dv, dw = lim.accel_max * dt, lim.alpha_max * dt
-        v_c = max(self.v_B - dv, min(self.v_B + dv, v_c))
-        w_c = max(self.omega_B - dw, min(self.omega_B + dw, w_c))
-        return v_c, w_c, float(v_c != v or w_c != omega)
+        return limit_base(self.limits, self.dt, self.v_B, self.omega_B, v, omega)
+
+
+def limit_base(limits, dt: float, v_prev: float, omega_prev: float, v: float, omega: float
+               ) -> tuple[float, float, float]:
+    """(v_B, omega_B) clipped to the base's speed limits and ramped from the previous command at its
+    acceleration limits over dt [s]; the third value is 1.0 when anything was changed."""
+    v_c = max(-limits.v_max, min(limits.v_max, v))
+    w_c = max(-limits.omega_max, min(limits.omega_max, omega))
+    dv, dw = limits.accel_max * dt, limits.alpha_max * dt
+    v_c = max(v_prev - dv, min(v_prev + dv, v_c))
+    w_c = max(omega_prev - dw, min(omega_prev + dw, w_c))
+    return v_c, w_c, float(v_c != v or w_c != omega)
