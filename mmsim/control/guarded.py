@@ -14,7 +14,8 @@ Its parts, against the paper's:
   (the cosine between the two directions below -0.3, back above 0.3) the base drives backwards instead of
   turning its back on the path, so the arm keeps facing it (joint 1 cannot reach behind the base); its
   heading loop fades out as rho_B -> 0, where the direction to the reference is meaningless;
-- stages (`mmsim.control.guard`): the workspace safety filter and the joint limits.
+- the final stage (`mmsim.control.safety_filter`): the workspace and the joint limits kept by the joint-rate
+  command itself, whatever the IK strategy produced.
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ import math
 
 from mmsim.control.api import ControllerSetup
 from mmsim.control.coordinated import CoordinatedController, Coordination
-from mmsim.control.guard import CartesianSafetyFilter, SafetyGovernor, UniformJointLimiter, WorkspaceBounds
+from mmsim.control.guard import SafetyGovernor, WorkspaceBounds
 from mmsim.control.paper import THETA_BD_HOLD_M, PaperBaseLaw, PaperReferenceLaw
+from mmsim.control.safety_filter import WorkspaceSafetyFilter
 from mmsim.scenario.types import Gains, Guard
 
 # Reverse when cos(way to the base reference, way to the gripper reference) < -0.3, forward above 0.3.
@@ -95,6 +97,6 @@ class GuardedController(CoordinatedController):
             reference_law=SeparationReferenceLaw(sc.gains, sc.guard),
             base_law=ReversingBaseLaw(sc.gains),
             governor=SafetyGovernor(self.bounds, kappa),
-            task_stages=(CartesianSafetyFilter(self.bounds, kappa),),
-            joint_stages=(UniformJointLimiter(setup.geometry, setup.limits, sc.guard.joint_limit_margin),),
+            joint_stages=(WorkspaceSafetyFilter(setup.geometry, setup.limits, self.bounds, kappa,
+                                                sc.guard.joint_limit_margin),),
         )

@@ -6,10 +6,12 @@ the samples is within about spacing^2 / (8 r) of the curve, 0.13 mm on a 0.1 m f
 
 - `ProgressTracker` follows the wrist along the samples: sample k + 1 counts as reached once the wrist is
   within `on_path_m` of it and has passed it (its offset from the sample points along or beyond the
-  path's tangent there). Only the next few samples are looked at, so a path that comes back near itself
-  (a U-turn, the crossing of a figure eight) is not skipped ahead on. It also notes when the wrist last
-  made progress (a sample reached, or the wrist closer to the next sample by `APPROACH_M` than it has
-  been since the last one), which is what the runner's stall detector reads.
+  path's tangent there). Every tick it looks at the next few samples; while that finds nothing, every
+  `JOIN_EVERY` ticks it looks `JOIN_WINDOW_M` of path ahead, so a wrist that joins the path beyond its
+  start is followed from where it joined. A path that comes back near itself (a U-turn, the crossing of
+  a figure eight) is never skipped ahead on: those points are much farther along the path than the
+  window. It also notes when the wrist last made progress (a sample reached, or the wrist closer to the
+  next sample by `APPROACH_M` than it has been since the last one), which the runner's stall detector reads.
 - `distance_to_path` is the 3-D distance from each of many points to the nearest point of the path
   (vectorised, in chunks: the summary's path error).
 """
@@ -24,6 +26,8 @@ from mmsim.paths.base import Path
 
 SAMPLE_SPACING_M = 0.01  # [m] of 3-D path length between samples
 APPROACH_M = 0.01  # [m] coming this much closer to the next sample counts as progress
+JOIN_WINDOW_M = 0.5  # [m] of path looked along for where the wrist joins it
+JOIN_EVERY = 10  # control ticks between such looks while no sample is reached
 _BLOCK = 8  # segments per block in distance_to_path's broad phase
 _CHUNK = 4096  # points per chunk in distance_to_path
 
@@ -69,12 +73,15 @@ class ProgressTracker:
         self._tx, self._ty, self._tz = (samples.tangents[:, i].tolist() for i in range(3))
         self._last = samples.s.size - 1
         self._r2 = on_path_m * on_path_m
+        steps = np.linalg.norm(np.diff(samples.points, axis=0), axis=1)
+        self._window = max(self.LOOKAHEAD, int(math.ceil(JOIN_WINDOW_M / max(float(np.max(steps)), 1e-9))))
         self.reset(s_start)
 
     def reset(self, s_start: float = 0.0, t: float = 0.0) -> None:
         self.reached = self.samples.index_of(s_start)
         self.last_progress_t = t
         self._best_gap = self._best_gap2 = math.inf
+        self._idle = 0  # updates since a sample was last reached
 
     @property
     def fraction(self) -> float:
@@ -102,16 +109,32 @@ class ProgressTracker:
                 stop = min(self._last, k + self.LOOKAHEAD)
                 gap2 = math.inf
             j += 1
+        if k == last:
+            self._idle += 1
+            if self._idle % JOIN_EVERY == 0:
+                k = self._join(x, y, z)
         if k > last:
             self.reached = k
             self.last_progress_t = t
             self._best_gap = self._best_gap2 = math.inf
+            self._idle = 0
         elif gap2 < self._best_gap2:
             gap = math.sqrt(gap2)
             if gap < self._best_gap - APPROACH_M:
                 self._best_gap = gap
                 self._best_gap2 = (gap - APPROACH_M) ** 2 if gap > APPROACH_M else 0.0
                 self.last_progress_t = t
+
+
+    def _join(self, x: float, y: float, z: float) -> int:
+        """The furthest sample within the join window that the wrist at (x, y, z) is on and has passed."""
+        k = self.reached
+        pts = self.samples.points[k + 1:k + 1 + self._window]
+        d = np.array((x, y, z)) - pts
+        ok = (np.einsum("ij,ij->i", d, d) <= self._r2) & (np.einsum("ij,ij->i", d, self.samples.tangents[
+            k + 1:k + 1 + self._window]) >= 0.0)
+        hits = np.flatnonzero(ok)
+        return k + 1 + int(hits[-1]) if hits.size else k
 
 
 def distance_to_path(samples: PathSamples, points: np.ndarray) -> np.ndarray:
