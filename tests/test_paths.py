@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mmsim.paths import Arc, FigureEight, Line, Path, Polyline, Sine, Spline
-from mmsim.paths.piecewise import _solve_tridiagonal
+from mmsim.paths.piecewise import solve_tridiagonal
 
 FD_STEP = 1e-6  # central-difference step in s
 TOL_D1 = 1e-6  # first derivative vs FD of the position
@@ -229,7 +229,7 @@ def test_solve_tridiagonal_matches_dense_solve(rng):  # rng: conftest, seeded by
     diag = 2.0 * (sub + sup) + rng.uniform(0.0, 1.0, m)
     rhs = rng.normal(size=(m, 3))
     dense = np.diag(diag) + np.diag(sub[1:], -1) + np.diag(sup[:-1], 1)
-    np.testing.assert_allclose(_solve_tridiagonal(sub, diag, sup, rhs),
+    np.testing.assert_allclose(solve_tridiagonal(sub, diag, sup, rhs),
                                np.linalg.solve(dense, rhs), rtol=1e-12, atol=1e-12)
 
 

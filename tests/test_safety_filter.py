@@ -99,7 +99,7 @@ def _best_by_enumeration(f, q, x_nom):
     rows = [(np.eye(3)[i], b) for i in range(3) for b in (lo[i], hi[i])]
     rows += [(np.array([0.0, 0.0, G]), s_lo), (np.array([0.0, 0.0, G]), s_hi), (np.array([0.0, c2, c3]), c_lo)]
     g = f.geometry
-    rho, z, w, u = kin._planar_terms(g, q[1], q[2])
+    rho, z, w, u = kin.planar_terms(g, q[1], q[2])
     J = np.array([[g.d3, -z, -w], [rho, 0.0, 0.0], [0.0, rho, u]])
     H = J.T @ J + EPS_M2 * np.eye(3)
 

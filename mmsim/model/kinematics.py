@@ -44,7 +44,7 @@ ELBOW_SINGULARITY_TOL_M = 0.01
 def wrist_in_shoulder(geom: ArmGeometry, q: np.ndarray) -> np.ndarray:
     """Wrist centre relative to the shoulder, arm frame [m], from q[0:3] [rad]. Shape (3,)."""
     c1, s1 = math.cos(q[0]), math.sin(q[0])
-    rho, z, _, _ = _planar_terms(geom, q[1], q[2])
+    rho, z, _, _ = planar_terms(geom, q[1], q[2])
     return np.array([c1 * rho + geom.d3 * s1, s1 * rho - geom.d3 * c1, z])
 
 
@@ -58,7 +58,7 @@ def wrist_world_xyz(
 ) -> tuple[float, float, float]:
     """Wrist centre in the world frame [m] as three floats (the control loop's allocation-free form)."""
     c1, s1 = math.cos(q1), math.sin(q1)
-    rho, z, _, _ = _planar_terms(geom, q2, q3)
+    rho, z, _, _ = planar_terms(geom, q2, q3)
     px, py = c1 * rho + geom.d3 * s1, s1 * rho - geom.d3 * c1
     c, s = math.cos(theta_B), math.sin(theta_B)
     return x_B + c * px - s * py, y_B + s * px + c * py, geom.shoulder_height_m + z
@@ -69,7 +69,7 @@ def shoulder_in_world(geom: ArmGeometry, base_pose: np.ndarray) -> np.ndarray:
     return np.array([base_pose[0], base_pose[1], geom.shoulder_height_m])
 
 
-def _planar_terms(geom: ArmGeometry, q2: float, q3: float) -> tuple[float, float, float, float]:
+def planar_terms(geom: ArmGeometry, q2: float, q3: float) -> tuple[float, float, float, float]:
     """(rho, z, w, u) of the module docstring, for joints 2 and 3 [m]."""
     c2, s2 = math.cos(q2), math.sin(q2)
     c23, s23 = math.cos(q2 + q3), math.sin(q2 + q3)
@@ -85,7 +85,7 @@ def _planar_terms(geom: ArmGeometry, q2: float, q3: float) -> tuple[float, float
 def position_jacobian(geom: ArmGeometry, q: np.ndarray) -> np.ndarray:
     """J_B = d p / d(q1, q2, q3), arm frame [m/rad]. Shape (3, 3)."""
     c1, s1 = math.cos(q[0]), math.sin(q[0])
-    rho, z, w, u = _planar_terms(geom, q[1], q[2])
+    rho, z, w, u = planar_terms(geom, q[1], q[2])
     d3 = geom.d3
     return np.array(
         [
@@ -98,13 +98,13 @@ def position_jacobian(geom: ArmGeometry, q: np.ndarray) -> np.ndarray:
 
 def jacobian_determinant(geom: ArmGeometry, q: np.ndarray) -> float:
     """det J_B = -a2 (d4 c3 + a3 s3) rho [m^3]; d3 drops out. The world J has the same determinant."""
-    rho = _planar_terms(geom, q[1], q[2])[0]
+    rho = planar_terms(geom, q[1], q[2])[0]
     return -geom.a2 * (geom.d4 * math.cos(q[2]) + geom.a3 * math.sin(q[2])) * rho
 
 
 def singularity_measures(geom: ArmGeometry, q: np.ndarray) -> tuple[float, float]:
     """(|rho|, |d4 c3 + a3 s3|) [m], the two factors of det J_B besides a2."""
-    rho = _planar_terms(geom, q[1], q[2])[0]
+    rho = planar_terms(geom, q[1], q[2])[0]
     return abs(rho), abs(geom.d4 * math.cos(q[2]) + geom.a3 * math.sin(q[2]))
 
 
@@ -197,7 +197,7 @@ def arm_joint_velocity_tuple(
     loop's form (q and r_A_dot are sequences of floats; nothing but the tuple is allocated)."""
     q1, q2, q3 = float(q[0]), float(q[1]), float(q[2])
     c1, s1 = math.cos(q1), math.sin(q1)
-    rho, z, w, u = _planar_terms(geom, q2, q3)
+    rho, z, w, u = planar_terms(geom, q2, q3)
     d3 = geom.d3
     _check_singular(geom, rho, q3, shoulder_tol_m, elbow_tol_m)
     # F, from the wrist's horizontal offset in the world frame.
@@ -229,7 +229,7 @@ def _inverse_into(
     shoulder_tol: float, elbow_tol: float, out: np.ndarray,
 ) -> None:
     """(Rz(theta_B) J_B)^-1 into out (3, 3)."""
-    rho, z, w, u = _planar_terms(geom, q2, q3)
+    rho, z, w, u = planar_terms(geom, q2, q3)
     _check_singular(geom, rho, q3, shoulder_tol, elbow_tol)
     d3 = geom.d3
     D = geom.a2 * (geom.d4 * math.cos(q3) + geom.a3 * math.sin(q3))

@@ -14,7 +14,7 @@ from mmsim.paths.base import (EPS_LENGTH, EPS_TURN, Path, Point3, clamp, init_fi
                               write_arc_xy, write_cubic, write_xy, write_z)
 
 
-def _solve_tridiagonal(sub, diag, sup, rhs) -> np.ndarray:
+def solve_tridiagonal(sub, diag, sup, rhs) -> np.ndarray:
     """Thomas algorithm for a diagonally dominant system; sub[0] and sup[-1] are unused.
 
     sub, diag, sup (m,), rhs (m, k) -> solution (m, k).
@@ -52,7 +52,7 @@ class Spline(Path):
         slope = np.diff(y, axis=0) / h[:, None]  # (n - 1, 3)
         m = np.zeros_like(y)  # second derivatives at the knots, zero at the ends
         if len(pts) > 2:
-            m[1:-1] = _solve_tridiagonal(h[:-1], 2.0 * (h[:-1] + h[1:]), h[1:],
+            m[1:-1] = solve_tridiagonal(h[:-1], 2.0 * (h[:-1] + h[1:]), h[1:],
                                          6.0 * np.diff(slope, axis=0))
         b = slope - h[:, None] * (2.0 * m[:-1] + m[1:]) / 6.0
         d = np.diff(m, axis=0) / (6.0 * h[:, None])
