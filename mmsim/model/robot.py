@@ -110,7 +110,8 @@ class Robot:
         ctrl_max = model.actuator_ctrlrange[actuators, 1]
         limits = RobotLimits(v_max=float(min(ctrl_max[0], ctrl_max[1])), omega_max=float(ctrl_max[2]),
                              accel_max=BASE_ACCEL_MAX, alpha_max=BASE_ALPHA_MAX,
-                             q_dot_max=tuple(float(v) for v in ctrl_max[3:]))
+                             q_dot_max=tuple(float(v) for v in ctrl_max[3:]),
+                             servo_time_constant_s=_servo_time_constants(model, joints[3:], actuators[3:], geometry))
         return cls(
             model=model,
             geometry=geometry,
@@ -170,6 +171,27 @@ class Robot:
         """|wrist_center - shoulder| [m] from the sites of the last kinematics pass."""
         d = data.site_xpos[self.site_wrist] - data.site_xpos[self.site_shoulder]
         return float(math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]))
+
+
+SERVO_SAMPLES = 64  # arm configurations over which each joint's largest inertia is taken
+
+
+def _servo_time_constants(model: mujoco.MjModel, joints: list[int], actuators: list[int],
+                          geometry: ArmGeometry) -> tuple[float, ...]:
+    """Per arm joint: max over configurations of M_ii (armature included) / (kv + damping) [s]."""
+    data = mujoco.MjData(model)
+    dofs = [int(model.jnt_dofadr[j]) for j in joints]
+    qadr = [int(model.jnt_qposadr[j]) for j in joints]
+    rng = np.random.default_rng(0)
+    M = np.zeros((model.nv, model.nv))
+    inertia = np.zeros(len(joints))
+    for q in rng.uniform(geometry.q_min, geometry.q_max, size=(SERVO_SAMPLES, len(joints))):
+        data.qpos[qadr] = q
+        mujoco.mj_forward(model, data)
+        mujoco.mj_fullM(model, data, M)
+        inertia = np.maximum(inertia, M[dofs, dofs])
+    gain = model.actuator_gainprm[actuators, 0] + model.dof_damping[dofs]
+    return tuple(float(v) for v in inertia / gain)
 
 
 @functools.lru_cache(maxsize=1)

@@ -35,3 +35,6 @@ class RobotLimits(NamedTuple):
     accel_max: float  # [m/s^2]
     alpha_max: float  # [rad/s^2]
     q_dot_max: tuple[float, ...]  # (6,) joints j1..j6 [rad/s]
+    # (6,) time constants of the joints' velocity servos [s]: the largest joint-space inertia the joint sees
+    # (with its armature) over (gain kv + viscous damping); a commanded rate is reached in about this time.
+    servo_time_constant_s: tuple[float, ...] = (0.0,) * 6

@@ -143,9 +143,10 @@ def distance_to_path(samples: PathSamples, points: np.ndarray) -> np.ndarray:
     Broad phase: the segments in blocks of _BLOCK, each inside a ball; a block can hold the nearest point
     only if the ball is no farther than the nearest ball's far side. Narrow phase: point-to-segment
     distances in those blocks only."""
-    points = np.asarray(points, dtype=float).reshape(-1, 3)
-    a = samples.points[:-1]  # (m, 3) segment starts
-    ab = samples.points[1:] - a  # (m, 3) segment vectors
+    origin = samples.points[0]  # distances are taken relative to it: no cancellation far from the world origin
+    points = np.asarray(points, dtype=float).reshape(-1, 3) - origin
+    a = samples.points[:-1] - origin  # (m, 3) segment starts
+    ab = samples.points[1:] - samples.points[:-1]  # (m, 3) segment vectors
     m = a.shape[0]
     n_blocks = -(-m // _BLOCK)
     idx = np.minimum(np.arange(n_blocks * _BLOCK), m - 1).reshape(n_blocks, _BLOCK)  # segments per block

@@ -25,7 +25,7 @@ import numpy as np
 
 from mmsim.control.api import ControllerSetup, Observation
 from mmsim.control.registry import check_ik, controller_class, controller_name, make_ik
-from mmsim.errors import SimulationFault
+from mmsim.errors import ScenarioError, SimulationFault
 from mmsim.model import workspace as wsp
 from mmsim.model.robot import Robot, load_scene
 from mmsim.model.spec import JOINTS
@@ -41,6 +41,7 @@ from mmsim.sim.records import GrowingRows, StepStats
 # After the wrist reaches the path's end, the run goes on this long for it to settle [s].
 SETTLE_AFTER_COMPLETION_S = 1.0
 PROGRESS_EVERY_TICKS = 50
+CONTACT_TOLERANCE_M = 1e-3  # an obstacle touching the robot this deep at the start is an overlap [m]
 _DIVERGED = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                                    mujoco.mjtWarning.mjWARN_BADQVEL))
 
@@ -68,6 +69,7 @@ class Runner:
         self.robot = Robot.from_model(self.model)
         check_scenario(scenario, self.robot.geometry, self.robot.limits)
         self.data = mujoco.MjData(self.model)
+        self._check_start_contacts()
         ik_strategy = make_ik(ik, self.model, self.robot, scenario.rates.ctrl_dt)
         self.setup = ControllerSetup(scenario, self.robot.geometry, self.robot.limits, ik_strategy)
         self.controller = controller_cls(self.setup)
@@ -76,6 +78,20 @@ class Runner:
         self.samples = PathSamples(scenario.path)
         self.tracker = ProgressTracker(self.samples, scenario.on_path_tolerance, scenario.start.s_A,
                                        scenario.completion_tolerance)
+
+    def _check_start_contacts(self) -> None:
+        """An obstacle there at t = 0 must not overlap the robot at its start pose (ScenarioError)."""
+        sc, d = self.scenario, self.data
+        self.robot.reset(d, sc.start.base_pose, sc.start.arm_q)
+        present = {self.model.geom(ob.name).id: i for i, ob in enumerate(sc.obstacles) if ob.start <= 0.0}
+        for k in range(d.ncon):
+            g1, g2, depth = int(d.contact.geom1[k]), int(d.contact.geom2[k]), -float(d.contact.dist[k])
+            for ob, other in ((g1, g2), (g2, g1)):
+                if ob in present and depth > CONTACT_TOLERANCE_M:
+                    body = self.model.body(self.model.geom_bodyid[other]).name
+                    raise ScenarioError(sc.source or f"scenario {sc.name!r}", f"obstacles[{present[ob]}]",
+                                        f"overlaps the robot's {body} by {1000 * depth:.0f} mm at the start pose; "
+                                        "move it, or the start, or let it appear later (start > 0)")
 
     # ------------------------------------------------------------------------------------------
     def run(self, duration: float | None = None) -> Result:
