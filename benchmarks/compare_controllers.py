@@ -1,8 +1,11 @@
-"""Run every shipped scenario with the paper's controller and the guarded one; print a Markdown table.
+"""Every shipped scenario with every controller; prints README's comparison table (Markdown).
 
-    python benchmarks/compare_controllers.py [--json OUT.json]
+    python benchmarks/compare_controllers.py [--json OUT.json] [--controllers printed,paper,guarded,baseline]
 
-The table in README.md ("The printed algorithm against the guarded controller") comes from this script.
+`baseline` is the resolved-rate whole-body controller without coordination
+(`mmsim.control.resolved_rate:ResolvedRateController`, docs/controllers.md). A cell gives the verdict, then
+the violating physics steps and the smallest margin to [P_min, P_max], or the margin and when the path was
+done.
 """
 
 from __future__ import annotations
@@ -15,34 +18,47 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+CONTROLLERS = {"printed": "printed", "paper": "paper", "guarded": "guarded",
+               "baseline": "mmsim.control.resolved_rate:ResolvedRateController"}
 
 
-def _run(args: tuple[str, str]) -> dict:
+def _run(job: tuple[str, str]) -> dict:
     from mmsim.scenario.loader import load_scenario
     from mmsim.sim.runner import Runner
 
-    path, controller = args
+    path, name = job
     sc = load_scenario(path)
-    s = Runner(sc, controller=controller).run().summary()
-    return {"scenario": sc.name, "controller": controller, **{k: s[k] for k in ("workspace", "tracking", "progress", "commands", "sim_time_s")}}
+    s = Runner(sc, controller=CONTROLLERS[name]).run().summary()
+    return {"scenario": sc.name, "controller": name,
+            **{k: s[k] for k in ("verdict", "workspace", "tracking", "progress", "commands", "sim_time_s")}}
+
+
+def cell(r: dict) -> str:
+    ws, v, pr = r["workspace"], r["verdict"], r["progress"]
+    margin = f"{1000 * ws['min_margin_m']:.0f} mm"
+    if v["status"] == "ok":
+        return f"ok: {margin}, done in {pr['completed_at_s']:.0f} s"
+    if v["status"] == "violated":
+        return f"**violated**: {ws['violations']} steps, {margin}"
+    reason = v["reason"].split(":")[0] if v["reason"] else ""
+    return f"{v['status']} ({reason}): {margin}, {100 * pr['fraction']:.0f} %"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", help="also write the rows as JSON")
+    ap.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma-separated, of " + ", ".join(CONTROLLERS))
     args = ap.parse_args()
+    names = args.controllers.split(",")
     paths = sorted(str(p) for p in (ROOT / "scenarios").glob("*.toml"))
-    jobs = [(p, c) for p in paths for c in ("paper", "guarded")]
     with ProcessPoolExecutor() as pool:
-        rows = list(pool.map(_run, jobs))
-    print("| scenario | controller | violating steps | min margin [mm] | distance [m] | min horizontal [m] | max ρ_A [m] | path | singular ticks |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        ws, tr, pr = r["workspace"], r["tracking"], r["progress"]
-        done = f"done in {pr['completed_at_s']:.0f} s" if pr["completed"] else f"{100 * pr['fraction']:.0f} %, not done"
-        print(f"| {r['scenario']} | {r['controller']} | {ws['violations']} | {1000 * ws['min_margin_m']:.0f} | "
-              f"{ws['min_distance_m']:.3f}–{ws['max_distance_m']:.3f} | {ws['min_horizontal_m']:.3f} | "
-              f"{tr['max_rho_A_m']:.3f} | {done} | {r['commands']['singular_ticks']} |")
+        rows = list(pool.map(_run, [(p, c) for p in paths for c in names]))
+    print("| scenario | " + " | ".join(names) + " |")
+    print("|---|" + "---|" * len(names))
+    for p in paths:
+        stem = Path(p).stem
+        cells = [cell(r) for c in names for r in rows if r["scenario"] == stem and r["controller"] == c]
+        print(f"| {stem} | " + " | ".join(cells) + " |")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
 
