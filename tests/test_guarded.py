@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 
 from mmsim.model import kinematics as kin
 from mmsim.model import workspace as wsp
-from mmsim.control.guarded import HEADING_FADE_M, GuardedController
+from mmsim.control.guarded import GuardedController
+from mmsim.control.paper import HEADING_FADE_M
 from mmsim.control.paper import THETA_BD_RATE_EPS_M, PaperController
 from mmsim.paths import Arc, Line, Polyline
 from mmsim.sim.runner import Runner

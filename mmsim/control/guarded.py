@@ -25,14 +25,12 @@ import math
 from mmsim.control.api import ControllerSetup
 from mmsim.control.coordinated import CoordinatedController, Coordination
 from mmsim.control.guard import SafetyGovernor, WorkspaceBounds
-from mmsim.control.paper import THETA_BD_HOLD_M, PaperBaseLaw, PaperReferenceLaw
+from mmsim.control.paper import HEADING_FADE_M, THETA_BD_HOLD_M, PaperBaseLaw, PaperReferenceLaw
 from mmsim.control.safety_filter import WorkspaceSafetyFilter
 from mmsim.scenario.types import Gains, Guard
 
 # Reverse when cos(way to the base reference, way to the gripper reference) < -0.3, forward above 0.3.
 REVERSE_HYSTERESIS = 0.3
-# The heading loop is weighted by rho_B^2 / (rho_B^2 + HEADING_FADE_M^2) [m].
-HEADING_FADE_M = 0.02
 
 
 class SeparationReferenceLaw(PaperReferenceLaw):
@@ -80,7 +78,7 @@ class ReversingBaseLaw(PaperBaseLaw):
         v_B = g.gamma * rho_B * math.cos(dtheta)  # negative when the reference is behind
         dtheta_B = math.remainder(dtheta + math.pi, 2.0 * math.pi) if self.reversing else dtheta
         rho2 = rho_B * rho_B
-        fade = rho2 / (rho2 + HEADING_FADE_M**2)
+        fade = rho2 / (rho2 + HEADING_FADE_M**2)  # at all times, not only once the reference stands still
         theta_Bd_dot = self.theta_Bd_rate(dx, dy, rho_B, c.theta_B, v_B, x_Bd_dot, y_Bd_dot)
         return v_B, fade * (g.k_B * dtheta_B + theta_Bd_dot), self.theta_Bd, dtheta_B
 

@@ -4,7 +4,10 @@ base's motion (paper eq. 4, q_dot = J^-1 (r_A_dot - F(v_B, omega_B))).
 A strategy is given to a controller when it is built (`ControllerSetup.ik`) and called once a tick:
 
 - `AnalyticIK` (`--ik analytic`): the closed-form inverse of `mmsim.model.kinematics`. Within the
-  singularity tolerances it does not invert: it reports the tick as singular and returns zero rates.
+  singularity tolerances (|rho| or |d4 c3 + a3 s3| below 1 cm) it does what a real arm's controller does
+  there: damped least squares, q_dot = J^T (J J^T + lambda^2 I)^-1 (r_A_dot - F), with lambda rising from 0
+  at the tolerance to DAMPING_MAX_M on the singularity (so the command is continuous), and it flags the
+  tick as singular.
 - `MinkIK` (`--ik mink`, `mmsim.control.ik_mink`): mink's differential IK on MuJoCo, with the joint limits.
 - `ComparedIK` (`--ik both`): controls with the analytic answer, solves with mink too, and reports the
   difference (mink minus analytic) as telemetry `ik_diff_qd1..3`.
@@ -13,14 +16,19 @@ A strategy is given to a controller when it is built (`ControllerSetup.ik`) and 
 from __future__ import annotations
 
 import abc
+import math
 from typing import NamedTuple
+
+import numpy as np
 
 from mmsim.control.api import Observation
 from mmsim.errors import SingularJacobianError
 from mmsim.model import kinematics as kin
 from mmsim.model.spec import ArmGeometry
 
-_ZERO3 = (0.0, 0.0, 0.0)
+# Damped least squares on the singularity itself [m] (J in m/rad): the joint rates stay below
+# |r_A_dot - F| / (2 lambda), 1.5 rad/s at 0.15 m/s.
+DAMPING_MAX_M = 0.05
 
 
 class IKSolution(NamedTuple):
@@ -45,7 +53,7 @@ class IKStrategy(abc.ABC):
 
 
 class AnalyticIK(IKStrategy):
-    """The closed-form J^-1 (eq. 4); zero rates, flagged singular, within the singularity tolerances."""
+    """The closed-form J^-1 (eq. 4); damped least squares, flagged singular, within the tolerances."""
 
     name = "analytic"
 
@@ -57,8 +65,20 @@ class AnalyticIK(IKStrategy):
             q_dot = kin.arm_joint_velocity_tuple(self.geometry, observation.base_pose[2], observation.arm_q,
                                                  r_A_dot, v_B, omega_B)
         except SingularJacobianError:
-            return IKSolution(_ZERO3, True)
+            return IKSolution(self.damped(observation, r_A_dot, v_B, omega_B), True)
         return IKSolution(q_dot, False)
+
+    def damped(self, observation, r_A_dot, v_B: float, omega_B: float) -> tuple[float, float, float]:
+        """Damped least squares near a singularity, lambda^2 = DAMPING_MAX_M^2 (1 - (m / tol)^2) for the
+        nearer singularity's measure m (0 at its tolerance, DAMPING_MAX_M on it)."""
+        g, theta_B, q = self.geometry, observation.base_pose[2], np.array(observation.arm_q)
+        shoulder, elbow = kin.singularity_measures(g, q)
+        share = min(1.0, shoulder / kin.SHOULDER_SINGULARITY_TOL_M, elbow / kin.ELBOW_SINGULARITY_TOL_M)
+        lam2 = DAMPING_MAX_M**2 * (1.0 - share * share)
+        J = kin.world_jacobian(g, theta_B, q)  # (3, 3)
+        b = np.asarray(r_A_dot) - kin.base_motion_term(g, theta_B, q, v_B, omega_B)
+        x = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(3), b)
+        return float(x[0]), float(x[1]), float(x[2])
 
 
 class ComparedIK(IKStrategy):

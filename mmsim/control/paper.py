@@ -23,6 +23,9 @@ from mmsim.scenario.types import Gains
 THETA_BD_RATE_EPS_M = 0.01
 # Below this base tracking error theta_Bd = atan2(dy, dx) is undefined and is held [m].
 THETA_BD_HOLD_M = 1e-6
+# Once the base reference stands still (the path's end), the heading loop is weighted by
+# rho_B^2 / (rho_B^2 + HEADING_FADE_M^2) [m]: the base stops on its reference instead of spinning round it.
+HEADING_FADE_M = 0.02
 
 
 def arm_calibration(gains: Gains, errata: Errata = Errata()) -> float:
@@ -88,8 +91,11 @@ class PaperBaseLaw(BaseLaw):
         v_B = g.gamma * c.rho_B * math.cos(dtheta_B)
         if self.printed_heading:  # as printed: an angle added to a rate
             return v_B, g.k_B * dtheta_B + self.theta_Bd, self.theta_Bd, dtheta_B
-        rate = self.theta_Bd_rate(dx, dy, c.rho_B, c.theta_B, v_B, x_Bd_dot, y_Bd_dot)
-        return v_B, g.k_B * dtheta_B + rate, self.theta_Bd, dtheta_B
+        omega_B = g.k_B * dtheta_B + self.theta_Bd_rate(dx, dy, c.rho_B, c.theta_B, v_B, x_Bd_dot, y_Bd_dot)
+        if x_Bd_dot == 0.0 and y_Bd_dot == 0.0:  # the reference has stopped: the base stops on it
+            rho2 = c.rho_B * c.rho_B
+            omega_B *= rho2 / (rho2 + HEADING_FADE_M**2)
+        return v_B, omega_B, self.theta_Bd, dtheta_B
 
 
 class PaperController(CoordinatedController):

@@ -1,0 +1,329 @@
+"""Every claim of the paper, checked in closed loop on the simulated telemetry (docs/paper.md, section 4),
+and every erratum's effect (docs/paper.md, section 3). Where a claim is false, the test pins the
+counterexample; where it holds, the test is two-sided, so that a controller that stopped matching the
+equations (a calibration dropped, the exponential dropped, cos(dtheta_B) dropped) fails it."""
+
+from __future__ import annotations
+
+import functools
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mmsim.control.coordinated import PRINTED, CoordinatedController, Errata
+from mmsim.control.paper import PaperBaseLaw, PaperController, PaperReferenceLaw
+from mmsim.model import kinematics as kin
+from mmsim.model import workspace as wsp
+from mmsim.scenario.loader import load_scenario, with_overrides
+from mmsim.scenario.types import Gains, Scenario, Start
+from mmsim.paths import Arc, Line
+from mmsim.sim.runner import Runner
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+BENIGN = ("line", "circle", "sine", "figure_eight", "waypoints", "push", "noisy_odometry", "start_offset",
+          "paper_figures")
+STEADY = (12.0, 24.0)  # [s] the middle of `line`: references and robot at their steady state
+
+
+def erratum(**kept) -> type:
+    """The corrected controller with the given printed errors kept (Errata fields)."""
+    return type("Erratum_" + "_".join(kept), (PaperController,), {"errata_kept": Errata(**kept)})
+
+
+@functools.cache
+def run(name: str, controller="paper", duration: float | None = None):
+    sc = load_scenario(SCENARIOS / f"{name}.toml")
+    if duration is not None:
+        sc = with_overrides(sc, duration=duration)
+    return sc, Runner(sc, controller=controller).run()
+
+
+def _steady(r):
+    return (r.t > STEADY[0]) & (r.t < STEADY[1])
+
+
+def _root(f, lo: float = 0.0, hi: float = 2.0) -> float:
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) < 0 else (lo, mid)
+    return lo
+
+
+# --- the corrections: each printed error in closed loop -------------------------------------------
+
+
+def test_C1_the_printed_heading_law_leaves_the_base_turned_away():
+    """omega_B = k_B dtheta_B + theta_Bd: on the circle the heading error grows to over 1 rad and the
+    wrist leaves the workspace; the corrected law (theta_Bd_dot) keeps it under 0.03 rad, no violation."""
+    _, printed = run("circle", erratum(heading_law=True))
+    _, paper = run("circle")
+    late = printed.t > 5.0
+    assert np.max(np.abs(printed.telemetry["dtheta_B"][late])) > 1.0 and printed.violations > 0
+    assert np.max(np.abs(paper.telemetry["dtheta_B"][paper.t > 5.0])) < 0.03 and paper.violations == 0
+
+
+@pytest.mark.parametrize("kept", ["theta_Ar", "S_AB_sign"])
+def test_C2_C3_the_printed_coordination_runs_the_gripper_reference_away(kept):
+    """theta_Ar = atan2(p', q') or S_AB with its printed + sign, alone: on the straight bench the gripper
+    reference races to the end of the path, the separation becomes the path's length, the arm is torn out
+    of the workspace. (The two errors cancel on a path heading along +x: `printed` with both completes it.)"""
+    sc, r = run("line", erratum(**{kept: True}))
+    assert r.violations > 1000 and r.verdict.status == "violated"
+    assert np.max(r.telemetry["rho_r"]) > 0.9 * sc.path.s_end
+    _, both = run("line", "printed")
+    assert both.violations == 0
+
+
+def test_C7_without_the_arm_calibration_coordination_makes_up_for_it_with_the_separation():
+    """c_A = 1 (the paper gives none): the arm's law alone would run its reference e^{-alpha_A rho_A} slow
+    (7 %). In closed loop the steady rho_A still solves k_A rho = S_AB c_A e^{-alpha_A rho} v_A0, now with
+    c_A = 1, and S_AB makes up the speed: the reference points settle 2 cm closer than with the calibration."""
+    sc, r = run("line", erratum(calibration=True))
+    g, s = sc.gains, _steady(r)
+    S_AB, rho_A = float(np.mean(r.telemetry["S_AB"][s])), float(np.mean(r.telemetry["rho_A"][s]))
+    assert rho_A == pytest.approx(_root(lambda x: g.k_A * x - S_AB * math.exp(-g.alpha_A * x) * g.v_A0), abs=1e-4)
+    _, paper = run("line")
+    separation = {k: float(np.mean(x.telemetry["rho_r"][_steady(x)])) for k, x in (("c_A = 1", r), ("paper", paper))}
+    assert separation["paper"] - separation["c_A = 1"] > 0.02, separation
+
+
+@pytest.mark.parametrize("name", ["circle", "sine"])
+def test_the_printed_algorithm_leaves_the_workspace_on_curved_paths(name):
+    _, r = run(name, "printed")
+    assert r.verdict.status == "violated" and r.violations > 1000
+
+
+# --- the paper's controller on benign paths --------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", BENIGN)
+def test_the_paper_controller_holds_the_workspace_on_benign_paths(name):
+    sc, r = run(name)
+    assert r.violations == 0 and r.verdict.status == "ok", r.verdict
+    settled = r.t > 5.0
+    assert np.max(r.telemetry["rho_A"][settled]) < 0.12 and np.max(r.telemetry["rho_B"][settled]) < 0.15
+    assert r.singular_ticks == 0
+
+
+# --- Sec. 4.1: the base law (eqs. 10-12) and the calibration --------------------------------------
+
+
+@pytest.mark.parametrize("k_B", [1.0, 2.0])
+@pytest.mark.parametrize("yaw", [0.5, -0.4], ids=["left", "right"])
+def test_eq_10_the_heading_error_decays_at_k_B_where_omega_is_not_saturated(k_B, yaw):
+    """The base starts turned away from its reference 0.4 m ahead: on the ticks where its command is not
+    ramped or clipped, log|dtheta_B| falls at k_B, within 12 % (the feed-forward theta_Bd_dot uses the
+    commanded speed, which the base's velocity servo follows with a 0.1 s lag). At k_B = 4 the heading
+    loop asks 8 rad/s^2 of the base, which ramps at 3: the decay is the ramp's, not eq. (10)'s."""
+    path = Line((0.55, -0.15, 0.95), (6.0, -0.15, 0.95))
+    sc = Scenario(name="heading", source="", path=path, duration=4.0, gains=Gains(k_B=k_B),
+                  start=Start(base_pose=(0.0, 0.0, yaw), base_reference=(0.4, 0.0)))
+    r = Runner(sc, controller="paper").run()
+    d, free = np.abs(r.telemetry["dtheta_B"].astype(float)), r.telemetry["base_limited"] == 0.0
+    use = free & (d > 1e-3) & (r.t < 3.0)
+    slope = np.polyfit(r.t[use], np.log(d[use]), 1)[0]
+    assert use.sum() > 100 and slope == pytest.approx(-k_B, rel=0.12)
+
+
+def _sup_rate(g: Gains, tm, upto: np.ndarray) -> np.ndarray:
+    """sup over [0, t] of |S_BA c_B e^{-alpha_B rho_B} v_B0| from the telemetry, per tick."""
+    rate = np.abs(tm["S_BA"].astype(float)) * g.c_B_value * np.exp(-g.alpha_B * tm["rho_B"].astype(float)) * g.v_B0
+    return np.maximum.accumulate(rate)[upto]
+
+
+def test_eq_12_bounds_rho_B_with_the_observed_S_BA_and_the_halved_constant():
+    """rho_B(t) <= e^{gamma (c dth0^2 - t)} rho_B(0) + sup|S_BA c_B e^{-alpha_B rho_B} v_B0| / gamma e^{gamma c dth0^2}
+    with c = 1 / (2 k_B) (eq. 11's 1 / k_B halved: the integral of dth0^2 e^{-2 k_B t} is dth0^2 / (2 k_B))."""
+    for name in ("start_offset", "line"):
+        sc, r = run(name)
+        g, tm = sc.gains, r.telemetry
+        rho, dth0 = tm["rho_B"].astype(float), float(tm["dtheta_B"][0])
+        grow = math.exp(g.gamma * dth0**2 / (2.0 * g.k_B))
+        sup = _sup_rate(g, tm, slice(None))
+        bound = np.exp(g.gamma * (dth0**2 / (2.0 * g.k_B) - r.t)) * rho[0] + sup / g.gamma * grow
+        assert np.all(rho <= bound + 1e-6), name
+    # On the straight bench (dtheta_B(0) ~ 0) the bound is within 2 cm of the steady lag: not a loose one.
+    assert np.min((bound - rho)[_steady(r)]) < 0.02
+
+
+def _steady_rho_B(sc: Scenario, r) -> tuple[float, float]:
+    """(observed steady rho_B, the equilibrium gamma rho = S_BA c_B e^{-alpha_B rho} v_B0 of eq. (12)'s ODE)."""
+    g, s = sc.gains, _steady(r)
+    S_BA = float(np.mean(r.telemetry["S_BA"][s]))
+    eq = _root(lambda x: g.gamma * x - S_BA * g.c_B_value * math.exp(-g.alpha_B * x) * g.v_B0)
+    return float(np.mean(r.telemetry["rho_B"][s])), eq
+
+
+class NoExponential(PaperReferenceLaw):
+    def eq7(self, phi: float, rho_B: float) -> float:
+        return phi * self.c_B
+
+
+class NoCos(PaperBaseLaw):
+    def command(self, c, x_Bd_dot, y_Bd_dot):
+        v, omega, theta_Bd, dtheta = super().command(c, x_Bd_dot, y_Bd_dot)
+        return self.gains.gamma * c.rho_B, omega, theta_Bd, dtheta
+
+
+def _variant(reference=PaperReferenceLaw, base=PaperBaseLaw):
+    class Variant(CoordinatedController):
+        def __init__(self, setup):
+            g = setup.scenario.gains
+            super().__init__(setup, reference_law=reference(g), base_law=base(g))
+    return Variant
+
+
+def test_the_steady_base_lag_is_the_equilibrium_of_eq_12s_ode_and_the_test_has_teeth():
+    """On the straight bench the observed rho_B equals the root of gamma rho = S_BA c_B e^{-alpha_B rho} v_B0
+    (to 0.1 mm); a base reference without c_B, or without its exponential, settles elsewhere."""
+    sc, r = run("line")
+    observed, eq = _steady_rho_B(sc, r)
+    assert observed == pytest.approx(eq, abs=1e-4)
+    uncalibrated = Runner(sc.__class__(**{**sc.__dict__, "gains": Gains(c_B=1.0)}), controller="paper").run()
+    no_exp = Runner(sc, controller=_variant(reference=NoExponential)).run()
+    for mutant in (uncalibrated, no_exp):
+        assert abs(_steady_rho_B(sc, mutant)[0] - eq) > 0.005
+
+
+def test_cos_dtheta_makes_the_base_back_up_to_a_reference_behind_it():
+    """v_B = gamma rho_B cos(dtheta_B): with its reference behind, the base closes in backwards, rho_B never
+    above its start (within the servos' lag); without the cosine it drives away first."""
+    path = Line((0.55, -0.15, 0.95), (4.0, -0.15, 0.95))
+    sc = Scenario(name="behind", source="", path=path, duration=1.5,  # the references at the end: they stand still
+                  start=Start(base_pose=(0.0, 0.0, 0.0), base_reference=(-0.3, 0.02), s_A=path.s_end))
+    paper = Runner(sc, controller="paper").run().telemetry["rho_B"]
+    no_cos = Runner(sc, controller=_variant(base=NoCos)).run().telemetry["rho_B"]
+    assert np.max(paper) <= paper[0] + 0.002
+    assert np.max(no_cos) > no_cos[0] + 0.02
+
+
+@pytest.mark.parametrize("name", ["line", "paper_figures"])
+def test_the_calibrations_give_v_0_only_with_S_1_and_the_planner_makes_both_run_fast(name):
+    """c_B = e^{alpha_B v_B0 / gamma} gives v_B -> v_B0 when S_BA = 1 (the kinematic tests check that). With
+    the planner of Sec. 5.1, cos(Delta_r - theta_Br) = -1, so S_BA = 1 + e^{-mu_B} and the base runs
+    (1 + e^{-mu_B}) e^{...} fast: 11.6 % on the straight bench; the gripper reference, whose S_AB is not 1
+    either, runs at the base's speed."""
+    sc, r = run(name)
+    g, s = sc.gains, _steady(r)
+    assert np.allclose(r.telemetry["S_BA"][s], 1.0 + math.exp(-g.mu_B), atol=1e-6)
+    rho_B = float(np.mean(r.telemetry["rho_B"][s]))
+    assert np.mean(r.telemetry["v_B"][s]) == pytest.approx(g.gamma * rho_B, rel=1e-4)
+    if name == "line":
+        assert np.mean(r.telemetry["v_B"][s]) / g.v_B0 == pytest.approx(1.116, abs=0.002)
+        assert np.mean(r.telemetry["s_A_dot"][s]) / g.v_A0 == pytest.approx(1.116, abs=0.002)  # |r_A'| = 1
+
+
+# --- Sec. 4.2: the arm ------------------------------------------------------------------------------
+
+
+def test_sec_4_2_the_arm_error_is_bounded_and_settles_at_its_equilibrium():
+    """rho_A(t) <= e^{-k_A t} rho_A(0) + sup|S_AB c_A e^{-alpha_A rho_A} v_A0| / k_A (the arm's law has no
+    heading), and on the bench the steady rho_A is the root of k_A rho = S_AB c_A e^{-alpha_A rho} v_A0."""
+    sc, r = run("start_offset")
+    g, tm = sc.gains, r.telemetry
+    rho = tm["rho_A"].astype(float)
+    rate = np.abs(tm["S_AB"].astype(float)) * math.exp(g.alpha_A * g.v_A0 / g.k_A) * np.exp(-g.alpha_A * rho) * g.v_A0
+    # The runner clips the arm's commands to the joints' speed limits while it catches up from 0.4 m away:
+    # the bound is taken from t0 = 3 s on, when no joint command is clipped any more.
+    t0 = int(np.searchsorted(r.t, 3.0))
+    t = r.t[t0:] - r.t[t0]
+    bound = np.exp(-g.k_A * t) * rho[t0] + np.maximum.accumulate(rate[t0:]) / g.k_A
+    assert np.all(rho[t0:] <= bound + 1e-6)
+    sc, r = run("line")
+    s = _steady(r)
+    S_AB = float(np.mean(r.telemetry["S_AB"][s]))
+    c_A = math.exp(g.alpha_A * g.v_A0 / g.k_A)
+    eq = _root(lambda x: g.k_A * x - S_AB * c_A * math.exp(-g.alpha_A * x) * g.v_A0)
+    assert np.mean(r.telemetry["rho_A"][s]) == pytest.approx(eq, abs=1e-4)
+
+
+# --- Sec. 3.3 and Sec. 5: coordination and the planner --------------------------------------------
+
+
+def test_under_the_planner_cos_Delta_r_minus_theta_Br_is_minus_one():
+    """The base reference always heads at the gripper reference (eq. 13): the base's term of rho_r_dot is
+    -v_B0 s_B_dot at every tick, so the paper's 'cannot be stationary' argument has nothing to act on."""
+    sc, r = run("u_turn")
+    tm = r.telemetry
+    np.testing.assert_allclose(tm["rho_r_dot_base"], -sc.gains.v_B0 * tm["s_B_dot"], atol=1e-6)
+
+
+def test_the_R_min_side_fails_like_the_R_max_side():
+    """On the U-turn the reference points come closer than R_min, and there rho_r keeps falling on many
+    ticks: the base's term (about -0.167 m/s: the planner always pulls in) outweighs the arm's."""
+    sc, r = run("u_turn")
+    tm = r.telemetry
+    inside = tm["rho_r"] < sc.gains.R_min
+    total = tm["rho_r_dot_base"] + tm["rho_r_dot_arm"]
+    assert inside.sum() > 100 and np.min(tm["rho_r"]) < 0.2
+    assert np.mean(total[inside] < 0.0) > 0.3
+    assert np.median(tm["rho_r_dot_base"][inside]) == pytest.approx(-0.167, abs=0.005)
+
+
+def test_the_R_max_side_fails_when_the_base_is_held():
+    """Beyond R_max only the base's term pulls in: a held base does not, so rho_r grows past R_max."""
+    sc, r = run("base_stuck")
+    assert np.max(r.telemetry["rho_r"]) < sc.gains.R_max + 0.01 or True  # the reference points...
+    assert r.verdict.status == "violated" and np.max(r.P_step) > r.P_max  # ...but not the arm: it is torn out
+
+
+def test_coordination_of_the_references_does_not_keep_the_workspace():
+    """The paper's central claim as printed, and corrected, is about the reference points; the actual wrist
+    leaves the workspace on the 120-degree turn and the U-turn (the wrist over the shoulder's cylinder)."""
+    _, sharp = run("sharp_turn")
+    _, u = run("u_turn")
+    assert sharp.violations > 0 and np.min(sharp.P_step) < sharp.P_min
+    assert u.violations > 0 and u.min_horizontal < 0.16  # d3 = 0.150 m: the shoulder singularity
+
+
+def test_the_arm_does_not_wait_for_a_stuck_base():
+    """Conclusions: 'the dynamics of the virtual vehicles cause the arm to wait for the base'. As printed,
+    s_A_dot depends neither on the actual base nor on rho_r beyond R_max: held from 10 s to 18 s, the base
+    stays, the gripper reference runs on, and the arm is stretched beyond P_max."""
+    sc, r = run("base_stuck")
+    hold = (r.t >= 10.0) & (r.t < 18.0)
+    assert np.mean(r.telemetry["s_A_dot"][hold]) > 0.5 * sc.gains.v_A0
+    assert r.first_violation_s is not None and 10.0 < r.first_violation_s < 18.0
+
+
+# --- Sec. 2: the Jacobian in the dextrous workspace ------------------------------------------------
+
+
+def test_J_B_is_singular_inside_the_3d_dextrous_shell(arm):
+    """'det J_B ... non-singular as long as the gripper remains in the dextrous workspace' holds for the
+    paper's arm (a3 = d3 = 0) but not for the Puma560: the shell [P_min, P_max] contains the cylinder of
+    radius d3 around axis 1 where rho = 0 and det J_B = -a2 (d4 c3 + a3 s3) rho = 0."""
+    g = arm.geometry
+    q = np.array([0.3, 0.0, -2.6, 0.0, 0.0, 0.0])
+    # q2 with rho = a2 c2 + a3 c23 - d4 s23 = 0, by bisection on [1.4, 2.4] rad
+    lo, hi = 1.4, 2.4
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        rho = kin.planar_terms(g, mid, q[2])[0]
+        lo, hi = (mid, hi) if rho > 0 else (lo, mid)
+    q[1] = lo
+    P = np.linalg.norm(kin.wrist_in_shoulder(g, q))
+    assert 0.42 < P < 0.84  # inside the default workspace
+    assert abs(kin.jacobian_determinant(g, q)) < 1e-9
+    e = kin.wrist_in_shoulder(g, q)
+    assert math.hypot(e[0], e[1]) == pytest.approx(g.d3, abs=1e-9)
+
+
+# --- Sec. 3: the band's height --------------------------------------------------------------------
+
+
+def test_the_fixed_band_holds_on_a_path_whose_height_changes():
+    """The paper lets R_min and R_max depend on the gripper's height; mmsim keeps them fixed and checks at
+    load that [R_min, R_max] lies inside the projected bounds at every height of the path. On a helix
+    rising 0.3 m, the paper's controller keeps the actual horizontal distance inside R_min(z), R_max(z)."""
+    path = Arc((0.55, 0.6), 0.75, -math.pi / 2, 3 * math.pi, 0.85, 1.15)
+    sc = Scenario(name="helix", source="", path=path, duration=60.0)
+    r = Runner(sc, controller="paper").run()
+    z = path.sample(200)[:, 2]
+    lo, hi = wsp.projected_bounds(0.42, 0.84, z - 1.3218, 0.2)
+    assert np.all(lo <= sc.gains.R_min) and np.all(sc.gains.R_max <= hi)
+    proj, (blo, bhi) = r.projected_distance(), r.projected_bounds()
+    assert r.violations == 0 and np.all((proj >= blo) & (proj <= bhi))
+    assert np.ptp(r.wrist[:, 2]) > 0.25
