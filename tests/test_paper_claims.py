@@ -262,11 +262,15 @@ def test_the_R_min_side_fails_like_the_R_max_side():
     assert np.median(tm["rho_r_dot_base"][inside]) == pytest.approx(-0.167, abs=0.005)
 
 
-def test_the_R_max_side_fails_when_the_base_is_held():
-    """Beyond R_max only the base's term pulls in: a held base does not, so rho_r grows past R_max."""
+def test_coordination_constrains_the_reference_points_not_the_robot():
+    """With the base held (10-18 s) the planner's base reference keeps pace with the gripper reference, so
+    their separation stays in [R_min, R_max] throughout, while the actual wrist is torn beyond P_max."""
     sc, r = run("base_stuck")
-    assert np.max(r.telemetry["rho_r"]) < sc.gains.R_max + 0.01 or True  # the reference points...
-    assert r.verdict.status == "violated" and np.max(r.P_step) > r.P_max  # ...but not the arm: it is torn out
+    hold = (r.t >= 10.0) & (r.t < 18.0)
+    rho_r = r.telemetry["rho_r"][hold]
+    assert np.all((rho_r >= sc.gains.R_min) & (rho_r <= sc.gains.R_max))
+    steps = (r.t_step >= 10.0) & (r.t_step < 18.0)
+    assert np.max(r.P_step[steps]) > r.P_max
 
 
 def test_coordination_of_the_references_does_not_keep_the_workspace():
