@@ -16,7 +16,7 @@ import pytest
 
 from mmsim.control.coordinated import WRIST_HOLD_GAIN, Errata
 from mmsim.control.guarded import GuardedController
-from mmsim.control.paper import PaperBaseLaw, PaperController
+from mmsim.control.paper import PaperBaseLaw, PaperController, PaperReferenceLaw
 from mmsim.model import kinematics as kin
 from mmsim.model import workspace as wsp
 from mmsim.paths import Arc, Line
@@ -49,30 +49,33 @@ def _controller(arm, gains: Gains | None = None, path=None, kind: str = "paper")
     return cls(make_setup(arm, path, gains=gains))
 
 
-def _simulate_base(ctl, pose, ref, T_end, ref_velocity=None, S_BA=None, heading=0.0, printed=False):
+def _simulate_base(ctl, pose, ref, T_end, ref_velocity=None, S_BA=None, heading=0.0, printed=False, law=None,
+                   reference_law=None):
     """Kinematic unicycle driven by the controller's base law toward a reference point moving on a line.
 
     The reference moves at ref_velocity (x, y) [m/s], or, with S_BA given, by eq. (7) with eq. (13):
     s_B_dot = S_BA c_B e^{-alpha_B rho_B} along `heading` at |r_B'| = v_B0.
     printed: omega_B = k_B dtheta + theta_Bd (Algorithm 3.1 as printed). No speed or acceleration limits.
-    Returns columns t, dtheta_B (measured: atan2 to the reference minus the heading), rho_B, v_B.
+    law, reference_law: parts to use instead of the controller's (the tests' mutants).
+    Returns columns t, dtheta_B (measured: atan2 to the reference minus the heading), rho_B, v_B, theta_Bd.
     """
     g = ctl.gains
-    law = PaperBaseLaw(g, Errata(heading_law=True)) if printed else ctl.base_law
+    law = law or (PaperBaseLaw(g, Errata(heading_law=True)) if printed else ctl.base_law)
+    reference_law = reference_law or ctl.reference_law
     x, y, th = pose
     xr, yr = ref
     law.reset(th)
-    out = np.empty((round(T_end / KIN_DT), 4))
+    out = np.empty((round(T_end / KIN_DT), 5))
     for k in range(out.shape[0]):
         dx, dy = xr - x, yr - y
         rho = math.hypot(dx, dy)
         if S_BA is None:
             vx, vy = ref_velocity
         else:
-            s_dot = ctl.reference_law.eq7(S_BA, rho)
+            s_dot = reference_law.eq7(S_BA, rho)
             vx, vy = g.v_B0 * math.cos(heading) * s_dot, g.v_B0 * math.sin(heading) * s_dot
         v, w, _, dth = law.command(coordination(x_B=x, y_B=y, theta_B=th, x_Bd=xr, y_Bd=yr, rho_B=rho), vx, vy)
-        out[k] = k * KIN_DT, math.remainder(math.atan2(dy, dx) - th, 2 * math.pi), rho, v
+        out[k] = k * KIN_DT, math.remainder(math.atan2(dy, dx) - th, 2 * math.pi), rho, v, math.atan2(dy, dx)
         x += KIN_DT * v * math.cos(th)
         y += KIN_DT * v * math.sin(th)
         th += KIN_DT * w
@@ -159,6 +162,49 @@ def test_base_tracking_error_obeys_eq_12(arm, g, S):
     t, dth0, rho0 = sim[:, 0], sim[0, 1], sim[0, 2]
     grow = math.exp(g.gamma * dth0**2 / g.k_B)
     bound = np.exp(g.gamma * (dth0**2 / g.k_B - t)) * rho0 + S_BA * g.c_B_value * g.v_B0 / g.gamma * grow
+    assert np.all(sim[:, 2] <= bound + EQ12_SLACK)
+
+
+class _NoCos(PaperBaseLaw):  # v_B = gamma rho_B: cos(dtheta_B) dropped
+    def command(self, c, x_Bd_dot, y_Bd_dot):
+        v, omega, theta_Bd, dtheta = super().command(c, x_Bd_dot, y_Bd_dot)
+        return self.gains.gamma * c.rho_B, omega, theta_Bd, dtheta
+
+
+class _NoExponential(PaperReferenceLaw):  # s_B_dot = S_BA c_B: e^{-alpha_B rho_B} dropped
+    def eq7(self, phi, rho_B):
+        return phi * self.c_B
+
+
+def _eq12_ode_residual(g, sim, S_BA, heading) -> float:
+    """Largest |rho_B_dot - (-gamma cos^2(dth) rho + S_BA c_B e^{-alpha_B rho} v_B0 cos(theta_Bd - theta_Br))|
+    along a kinematic run [m/s], with theta_Br the base path's heading and the scenario's c_B."""
+    t, dth, rho, theta_Bd = sim[:, 0], sim[:, 1], sim[:, 2], sim[:, 4]
+    rhs = (-g.gamma * np.cos(dth) ** 2 * rho
+           + S_BA * g.c_B_value * np.exp(-g.alpha_B * rho) * g.v_B0 * np.cos(theta_Bd - heading))
+    return float(np.max(np.abs(np.diff(rho) / KIN_DT - rhs[:-1])))
+
+
+@pytest.mark.parametrize("S", ["S_BA=1", "S_BA=1+e^-mu_B"])
+def test_the_base_error_follows_eq_12s_ode_and_its_bound_with_the_halved_constant(arm, S):
+    """The ODE behind eq. (12), rho_B_dot = -gamma cos^2(dtheta_B) rho_B + S_BA c_B e^{-alpha_B rho_B} v_B0
+    cos(theta_Bd - theta_Br), holds along the run (to the Euler step's O(dt)); a law without cos(dtheta_B),
+    without c_B's calibration, or without the exponential breaks it. And the bound (12), with eq. (11)'s
+    constant 1 / k_B halved to 1 / (2 k_B), holds."""
+    g = Gains()
+    S_BA = 1.0 if S == "S_BA=1" else 1.0 + math.exp(-g.mu_B)
+    start, heading = (-0.3, 0.25, 2.4), 0.4  # turned away (137 degrees): cos(dtheta_B) < 0 at first
+    ctl = _controller(arm, g)
+    sim = _simulate_base(ctl, start, (0.0, 0.0), 8.0, S_BA=S_BA, heading=heading)
+    assert _eq12_ode_residual(g, sim, S_BA, heading) < 0.01
+    mutants = {"no cos": {"law": _NoCos(g)}, "no exponential": {"reference_law": _NoExponential(g)},
+               "c_B = 1": {"reference_law": PaperReferenceLaw(dataclasses.replace(g, c_B=1.0))}}
+    for name, parts in mutants.items():
+        wrong = _simulate_base(ctl, start, (0.0, 0.0), 8.0, S_BA=S_BA, heading=heading, **parts)
+        assert _eq12_ode_residual(g, wrong, S_BA, heading) > 0.01, name
+    t, dth0, rho0 = sim[:, 0], sim[0, 1], sim[0, 2]
+    grow = math.exp(g.gamma * dth0**2 / (2.0 * g.k_B))
+    bound = np.exp(g.gamma * (dth0**2 / (2.0 * g.k_B) - t)) * rho0 + S_BA * g.c_B_value * g.v_B0 / g.gamma * grow
     assert np.all(sim[:, 2] <= bound + EQ12_SLACK)
 
 
