@@ -19,6 +19,7 @@ from mmsim.cli import main
 from mmsim.control.api import Command, Controller, Observation, Tick
 from mmsim.errors import UsageError
 from mmsim.paths import Line
+from mmsim.scenario.loader import load_scenario
 from mmsim.scenario.types import BaseHold, Obstacle, OdometryNoise, Push, Scenario, Start
 from mmsim.sim.runner import Runner
 from mmsim.sweep import draw_trials, run_trials
@@ -174,3 +175,26 @@ def test_the_python_api_from_the_package_root():
     lazy = subprocess.run([sys.executable, "-c", "import sys, mmsim; print('mujoco' in sys.modules)"], cwd=ROOT,
                           capture_output=True, text=True, timeout=60)
     assert lazy.stdout.strip() == "False"  # `import mmsim` alone does not load the simulator
+
+
+def test_the_composed_pipeline_of_the_docs_runs():
+    """docs/controllers.md's example: the paper's laws with only the guard's final stage hold the workspace
+    on the U-turn, which the paper's controller alone leaves."""
+    from mmsim.control.coordinated import CoordinatedController
+    from mmsim.control.guard import WorkspaceBounds
+    from mmsim.control.paper import PaperBaseLaw, PaperReferenceLaw
+    from mmsim.control.safety_filter import WorkspaceSafetyFilter
+
+    class PaperWithFilter(CoordinatedController):
+        def __init__(self, setup):
+            sc = setup.scenario
+            bounds = WorkspaceBounds.of(setup.geometry, sc.workspace, sc.guard)
+            stage = WorkspaceSafetyFilter(setup.geometry, setup.limits, bounds, sc.guard.kappa,
+                                          sc.guard.joint_limit_margin)
+            super().__init__(setup, reference_law=PaperReferenceLaw(sc.gains), base_law=PaperBaseLaw(sc.gains),
+                             joint_stages=(stage,))
+
+    sc = load_scenario(ROOT / "scenarios" / "u_turn.toml")
+    composed = Runner(sc, controller=PaperWithFilter).run()
+    assert composed.violations == 0 and "guard_active" in composed.telemetry
+    assert Runner(sc, controller="paper").run().violations > 0

@@ -1,5 +1,5 @@
 """Tests for mmsim.coordination: the rho_r_dot formula of Sec. 3.3 against finite differences, and the signs
-the corrected S_BA / S_AB promise (NOTES section 3), over many random reference states.
+the corrected S_BA / S_AB promise (docs/paper.md, corrections C2 and C3), over many random reference states.
 
 What the corrected design promises, derived from the formulas (E_B = exp(-mu_B soft_sign(R_max - rho_r, w)),
 E_A = exp(mu_A (R_min - rho_r))):
@@ -11,7 +11,7 @@ E_A = exp(mu_A (R_min - rho_r))):
 - arm term    = -|r_A'| cos_a S_AB n_A = |r_A'| n_A (|cos_a| E_A - cos_a).
   For rho_r <= R_min, E_A >= 1 and the term is >= 0; it is > 0 when rho_r < R_min and cos_a != 0.
 - sgn(0) = 0: with cos = 0 the S term is exactly 1 and the contribution exactly 0.
-- Beyond R_max the arm's term is not controlled: the sum can be positive (NOTES section 3, last rows).
+- Beyond R_max the arm's term is not controlled: the sum can be positive (docs/paper.md, section 4, claim 3).
 """
 
 from __future__ import annotations
@@ -101,7 +101,7 @@ def test_rho_r_rate_terms_match_finite_differences(rng):
 
 
 def test_printed_theta_Ar_does_not_match_the_rate(rng):
-    """NOTES section 3: theta_Ar = atan2(p', q') as printed is the heading reflected about 45 degrees; the
+    """docs/paper.md C2: theta_Ar = atan2(p', q') as printed is the heading reflected about 45 degrees; the
     rho_r_dot expression needs atan2(q', p'). With the printed angle the arm's term is wrong."""
     st = _states(rng, N_STATES, 0.05, 3.0)
     wrong = 0
@@ -162,7 +162,7 @@ def test_sgn_zero_leaves_the_nominal_speed(rho_r):
 
 def test_printed_S_AB_pulls_the_arm_reference_toward_the_base(rng):
     """Sec. 3.3 prints S_AB with +: inside R_min, whenever the gripper reference heads toward the base
-    reference (cos > 0) its term in rho_r_dot is negative and rho_r collapses (NOTES section 3)."""
+    reference (cos > 0) its term in rho_r_dot is negative and rho_r collapses (docs/paper.md C3)."""
     st = _states(rng, N_STATES, 1e-3, GAINS.R_min)
     toward = np.flatnonzero(st["cos_arm"] > 1e-3)
     assert toward.size > N_STATES // 3
@@ -201,7 +201,7 @@ def test_inside_the_band_the_base_reference_never_runs_backwards(rng, width):
 
 
 def test_beyond_R_max_the_arm_term_can_outrun_the_base():
-    """NOTES section 3: 'rho_r_dot < 0 beyond R_max' holds only when the base term dominates. With the
+    """docs/paper.md, claim 3: 'rho_r_dot < 0 beyond R_max' holds only when the base term dominates. With the
     base reference moving perpendicular to A->B and the gripper reference moving away, rho_r grows."""
     rho_r = GAINS.R_max + 0.3
     S_BA = coord.S_BA(0.0, rho_r, GAINS.R_max, GAINS.mu_B, GAINS.coordination_width)

@@ -204,7 +204,7 @@ def test_projected_bounds(robot):
 
 
 def test_paper_special_case_determinant(robot, rng):
-    """With a3 = d3 = 0, det J_B = l2 l3 sin(alpha3) f_C(alpha) under NOTES' angle mapping, sign included."""
+    """With a3 = d3 = 0, det J_B = l2 l3 sin(alpha3) f_C(alpha) under the angle mapping of docs/paper.md section 1, sign included."""
     g = robot.geometry._replace(a3=0.0, d3=0.0)
     for q in random_arm_q(rng, robot, N_CONFIGS):
         ours = kin.jacobian_determinant(g, q)
@@ -224,7 +224,7 @@ def test_paper_special_case_position(robot, rng):
 
 
 def test_named_poses_of_the_joint_convention(robot):
-    """NOTES section 1: qz has the upper arm horizontal and the forearm up; qr = (0, 90, -90, 0, 0, 0) deg
+    """docs/paper.md section 1: qz has the upper arm horizontal and the forearm up; qr = (0, 90, -90, 0, 0, 0) deg
     is the arm straight up (the wrist above the shoulder but for the a3 and d3 offsets)."""
     g = robot.geometry
     qz = np.zeros(6)
@@ -243,3 +243,26 @@ def test_horizontal_distance_is_never_below_d3(robot, rng):
         rho = kin.singularity_measures(g, q)[0]
         assert math.hypot(p[0], p[1]) == pytest.approx(math.hypot(rho, g.d3), abs=1e-12)
         assert math.hypot(p[0], p[1]) >= g.d3 - 1e-12
+
+
+def test_the_printed_workspace_formulas_are_wrong(model, robot, rng):
+    """Sec. 3 prints the shell as (x_A - x_B)^2 + (y_A - y_B)^2 + (z_A - y_B)^2 (a typo for z_A - z_S, the
+    shoulder's height) and its projection as [(z_A - h)^2 - P_min^2, P_max^2 - (z_A - h)^2]: at the
+    shoulder's height its lower end is -P_min^2, no inner bound at all. The corrected forms are what the
+    simulated sites give (docs/paper.md, corrections C4 and C5)."""
+    data = mujoco.MjData(model)
+    zs = robot.geometry.shoulder_height_m
+    for base, q in zip(random_base_pose(rng, 50), random_arm_q(rng, robot, 50)):
+        robot.set_state(data, base, q)
+        w = data.site_xpos[robot.site_wrist]
+        true = robot.shoulder_wrist_distance(data) ** 2
+        corrected = (w[0] - base[0]) ** 2 + (w[1] - base[1]) ** 2 + (w[2] - zs) ** 2
+        printed = (w[0] - base[0]) ** 2 + (w[1] - base[1]) ** 2 + (w[2] - base[1]) ** 2
+        assert corrected == pytest.approx(true, abs=1e-9)
+        assert abs(printed - true) > 1e-3 or abs(base[1] - zs) < 0.05
+    P_min, P_max = 0.42, 0.84
+    for dz in (-0.3, 0.0, 0.2):
+        printed_lo = dz * dz - P_min**2
+        lo, _ = wsp.projected_bounds(P_min, P_max, dz, 0.0)
+        assert printed_lo < 0.0 < float(lo) ** 2  # the printed interval loses the inner shell
+        assert float(lo) ** 2 == pytest.approx(P_min**2 - dz * dz)

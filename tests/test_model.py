@@ -1,4 +1,4 @@
-"""The MJCF model: compiles, names resolve, the data of NOTES section 5 is in it, the actuators work."""
+"""The MJCF model: compiles, names resolve, the published robot data is in it (models/xr4000_puma560/README.md), the actuators work."""
 
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ def test_missing_name_lists_the_existing_ones():
 
 def test_geometry_is_read_from_the_model(robot):
     g = robot.geometry
-    # Corke's standard-DH Puma560 (NOTES section 1), and the 0.65 m deck plus the 0.6718 m pedestal.
+    # Corke's standard-DH Puma560 (docs/paper.md section 1), and the 0.65 m deck plus the 0.6718 m pedestal.
     assert (g.a2, g.a3, g.d3, g.d4) == (0.4318, 0.0203, 0.15005, 0.4318)
     assert g.shoulder_height_m == pytest.approx(0.65 + 0.6718, abs=1e-12)
     limits_deg = [(-160, 160), (-45, 225), (-225, 45), (-110, 170), (-100, 100), (-266, 266)]
@@ -74,7 +74,7 @@ def _dh_frame_in_body(d: float, a: float, alpha: float) -> tuple[np.ndarray, np.
     return np.array([a, 0.0, d]), np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
 
 
-# NOTES section 5: (mass [kg], centre of mass in DH frame i [m], diagonal inertia in frame i [kg m^2]).
+# The model README's data, after Corke [C]: (mass [kg], centre of mass in DH frame i [m], diagonal inertia in frame i [kg m^2]).
 # L3's Izz is 0.0200 in the model instead of 0.0125 to satisfy the triangle inequality (model README).
 PUMA_LINKS = {
     2: (17.4, (-0.3638, 0.006, 0.2275), (0.13, 0.524, 0.539), (0.0, 0.4318, 0.0)),
@@ -86,13 +86,13 @@ PUMA_LINKS = {
 
 
 @pytest.mark.parametrize("link", sorted(PUMA_LINKS), ids=lambda i: f"link{i}")
-def test_link_inertia_matches_notes(model, link):
+def test_link_inertia_matches_the_published_data(model, link):
     mass, com, inertia, (d, a, alpha) = PUMA_LINKS[link]
     body = model.body(ARM_BODIES[link - 1])
     p, R = _dh_frame_in_body(d, a, alpha)
     assert body.mass[0] == pytest.approx(mass)
     np.testing.assert_allclose(body.ipos, p + R @ np.array(com), atol=1e-5)
-    # The inertia tensor in the body frame, from MuJoCo's principal axes and from NOTES' frame-i tensor.
+    # The inertia tensor in the body frame, from MuJoCo's principal axes and from the published frame-i tensor.
     R_i = np.empty(9)
     mujoco.mju_quat2Mat(R_i, body.iquat)
     R_i = R_i.reshape(3, 3)
