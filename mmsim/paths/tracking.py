@@ -47,6 +47,24 @@ class PathSamples:
         d = evals[:, 1, :]
         self.tangents = d / np.linalg.norm(d, axis=1, keepdims=True)  # (n + 1, 3)
         self.s_end = float(path.s_end)
+        self._blocks: tuple[np.ndarray, ...] | None = None
+
+    def blocks(self) -> tuple[np.ndarray, ...]:
+        """distance_to_path's broad phase, built once: (origin, segment starts relative to it, segment
+        vectors, their squared lengths, segment indices per block, block ball centres, radii, |centre|^2)."""
+        if self._blocks is None:
+            origin = self.points[0]  # distances are taken relative to it: no cancellation far from the origin
+            a = self.points[:-1] - origin  # (m, 3) segment starts
+            ab = self.points[1:] - self.points[:-1]  # (m, 3) segment vectors
+            m = a.shape[0]
+            n_blocks = -(-m // _BLOCK)
+            idx = np.minimum(np.arange(n_blocks * _BLOCK), m - 1).reshape(n_blocks, _BLOCK)  # segments per block
+            ends = np.concatenate([a[idx], (a + ab)[idx]], axis=1)  # (n_blocks, 2 BLOCK, 3)
+            centre = 0.5 * (ends.min(axis=1) + ends.max(axis=1))
+            radius = np.sqrt(np.max(np.sum((ends - centre[:, None, :]) ** 2, axis=2), axis=1))  # (n_blocks,)
+            ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+            self._blocks = (origin, a, ab, ab2, idx, centre, radius, np.einsum("ij,ij->i", centre, centre))
+        return self._blocks
 
     def index_of(self, s: float) -> int:
         """The last sample at or before parameter s."""
@@ -143,18 +161,8 @@ def distance_to_path(samples: PathSamples, points: np.ndarray) -> np.ndarray:
     Broad phase: the segments in blocks of _BLOCK, each inside a ball; a block can hold the nearest point
     only if the ball is no farther than the nearest ball's far side. Narrow phase: point-to-segment
     distances in those blocks only."""
-    origin = samples.points[0]  # distances are taken relative to it: no cancellation far from the world origin
+    origin, a, ab, ab2, idx, centre, radius, c2 = samples.blocks()
     points = np.asarray(points, dtype=float).reshape(-1, 3) - origin
-    a = samples.points[:-1] - origin  # (m, 3) segment starts
-    ab = samples.points[1:] - samples.points[:-1]  # (m, 3) segment vectors
-    m = a.shape[0]
-    n_blocks = -(-m // _BLOCK)
-    idx = np.minimum(np.arange(n_blocks * _BLOCK), m - 1).reshape(n_blocks, _BLOCK)  # segments per block
-    ends = np.concatenate([a[idx], (a + ab)[idx]], axis=1)  # (n_blocks, 2 BLOCK, 3)
-    centre = 0.5 * (ends.min(axis=1) + ends.max(axis=1))
-    radius = np.sqrt(np.max(np.sum((ends - centre[:, None, :]) ** 2, axis=2), axis=1))  # (n_blocks,)
-    ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
-    c2 = np.einsum("ij,ij->i", centre, centre)
     out = np.empty(points.shape[0])
     for lo in range(0, points.shape[0], _CHUNK):
         p = points[lo:lo + _CHUNK]
