@@ -1,4 +1,5 @@
-"""The rerun recorder: one run to an `.rrd` file, a spawned viewer, or a running viewer at a URL.
+"""The rerun recorder: one run to an `.rrd` file, a spawned viewer, a running viewer at a URL, and rerun's web
+viewer served from this process (`viewers` checks each before the run), in any combination.
 
 What is logged, on the timeline `sim_time` (duration, seconds of simulated time):
 
@@ -24,7 +25,9 @@ from __future__ import annotations
 import atexit
 import logging
 import time
+import urllib.parse
 import uuid
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -33,12 +36,13 @@ import rerun as rr
 from mmsim.errors import MmsimError
 from mmsim.model import workspace as wsp
 from mmsim.output.frames import Frame, RunContext
-from mmsim.output.recording.blueprint import BOUND_SERIES, TIMELINE, TRAILS, blueprint, panels_for
+from mmsim.output.recording.blueprint import (TIMELINE, TRAIL_RGB, TRAILS, blueprint, panels_for, scene_eye,
+                                              series_colors)
 from mmsim.output.recording.columns import Columns
 from mmsim.output.recording.shapes import circle, entity_name, geom_archetype, quat_wxyz_to_xyzw
+from mmsim.output.recording.viewers import Viewer, Watch, connect_viewer, serve_ports, spawn_viewer
 from mmsim.scenario.types import WINDOW_KINDS
 
-DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"  # where a spawned viewer listens (rerun's default)
 VIEWER_FLUSH_TIMEOUT_S = 2.0  # end() waits at most this long for a viewer (gRPC) to take the data [s]
 VISUAL_GROUP = 2  # Menagerie convention: visual geoms in group 2, collision geoms in group 3
 # Batches: each has a fixed cost of a few ms (about 25 send_columns calls, a wait for the file; see
@@ -48,42 +52,69 @@ VISUAL_GROUP = 2  # Menagerie convention: visual geoms in group 2, collision geo
 BATCH_FRAMES = 1000
 SEND_PERIOD_S = 0.25
 PATH_SAMPLES = 500
-BOUND_RGBA, SERIES_RGBA = (150, 150, 150, 255), ((31, 119, 180, 255), (214, 39, 40, 255), (44, 160, 44, 255))
 _REFERENCES = ("x_Ad", "y_Ad", "z_Ad", "x_Bd", "y_Bd")
 
 
 class RerunRecorder:
-    """Logs one run to a dedicated `rr.RecordingStream` (the runner's Recorder: begin, frame, end)."""
+    """Logs one run (the runner's Recorder: begin, frame, end) to one `rr.RecordingStream` per kind of sink,
+    all with the same recording id: the file, the viewers (`viewers.Viewer`, checked before), and the web
+    viewer this process serves. A viewer that goes away costs one warning; the file still gets everything."""
 
-    def __init__(self, rrd: str | None = None, spawn: bool = False, connect: str | None = None,
-                 application_id: str = "mmsim", batch_frames: int = BATCH_FRAMES):
-        self.rrd, self.batch_frames = rrd, int(batch_frames)
-        self._viewer = bool(spawn or connect is not None)  # a gRPC sink: never wait on it without a timeout
-        self.stream = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
-        self.stream.set_log_time_enabled(False)  # sim_time is the only timeline
-        self.stream.set_log_tick_enabled(False)
-        urls = ([DEFAULT_URL] if spawn else []) + ([connect or DEFAULT_URL] if connect is not None else [])
-        sinks = ([rr.FileSink(rrd)] if rrd is not None else []) + [rr.GrpcSink(u) for u in dict.fromkeys(urls)]
+    def __init__(self, rrd: str | None = None, viewers: tuple[Viewer, ...] = (), serve: tuple[int, int] | None = None,
+                 application_id: str = "mmsim", batch_frames: int = BATCH_FRAMES,
+                 warn: Callable[[str], None] | None = None):
+        """rrd: file to write; viewers: gRPC endpoints that answered; serve: (web page port, gRPC port) to serve
+        the run on from this process (`serving_url` is the page to open; `close()` stops it); warn: gets one
+        line when a viewer goes away (default: the `mmsim` logger)."""
+        self.rrd, self.viewers, self.batch_frames = rrd, tuple(viewers), int(batch_frames)
+        self.warn = warn or logging.getLogger("mmsim").warning
+        self.serving_url: str | None = None
+        recording_id = uuid.uuid4()
+
+        def stream() -> rr.RecordingStream:
+            s = rr.RecordingStream(application_id, recording_id=recording_id)
+            s.set_log_time_enabled(False)  # sim_time is the only timeline
+            s.set_log_tick_enabled(False)
+            return s
+
+        self._file = self._viewers = self._server = None
         try:
-            if spawn:
-                rr.spawn(connect=False)  # the viewer listens at DEFAULT_URL
-            self.stream.set_sinks(*sinks)
-        except (RuntimeError, ValueError) as err:  # e.g. a folder that does not exist, no viewer executable
-            raise MmsimError(f"cannot record to {', '.join([rrd] * (rrd is not None) + urls)}: {err}") from err
+            if rrd is not None:
+                self._file = stream()
+                self._file.set_sinks(rr.FileSink(rrd))
+            if viewers:
+                self._viewers = stream()
+                self._viewers.set_sinks(*(rr.GrpcSink(v.url) for v in viewers))
+            if serve is not None:
+                self._server = stream()
+                grpc_url = self._server.serve_grpc(grpc_port=serve[1])
+                rr.serve_web_viewer(web_port=serve[0], open_browser=False, connect_to=grpc_url)
+                self.serving_url = f"http://127.0.0.1:{serve[0]}/?url={urllib.parse.quote(grpc_url, safe='')}"
+        except (RuntimeError, ValueError) as err:  # e.g. a folder that does not exist, a port in use
+            self._disconnect_all()
+            where = ([rrd] if rrd else []) + [v.url for v in viewers] + ([f"port {serve[0]}"] if serve else [])
+            raise MmsimError(f"cannot record to {', '.join(where)}: {err}") from err
+        self._streams = [s for s in (self._file, self._viewers, self._server) if s is not None]
+        self.stream = self._streams[0]
+        self._tee = _Tee(self._streams)
+        self._watches = [Watch(v) for v in viewers]
         self._columns = Columns()
         self._n = 0  # frames in the buffer
+        self._t_last = 0.0  # simulated time of the last frame [s]
         self._closed = False
-        atexit.register(self.end)  # a run that raised past the runner still gets its buffer and footer written
+        atexit.register(self.close)  # a run that raised past the runner still gets its buffer and footer written
 
     # ------------------------------------------------------------------------------------------
     def begin(self, context: RunContext) -> None:
         sc, m = context.scenario, context.model
         self._panels = panels_for(context.telemetry_fields)
-        rec = self.stream
-        rec.send_blueprint(blueprint(self._panels), make_active=True, make_default=True)
-        rec.send_recording_name(sc.name)
-        rec.send_property("mmsim", rr.AnyValues(scenario=sc.name, source=sc.source, controller=context.controller,
-                                                ik=context.ik, seed=context.seed))
+        start = np.array([[*sc.start.base_pose[:2], 0.0]])
+        layout = blueprint(self._panels, eye=scene_eye(np.vstack([sc.path.sample(PATH_SAMPLES), start])))
+        for rec in self._streams:
+            rec.send_blueprint(layout, make_active=True, make_default=True)
+            rec.send_recording_name(sc.name)
+            rec.send_property("mmsim", rr.AnyValues(scenario=sc.name, source=sc.source, controller=context.controller,
+                                                    ik=context.ik, seed=context.seed))
         self._log_static(context)
         B, nb = self.batch_frames, m.nbody - 1
         self._body_paths = [f"world/robot/{entity_name(m, mujoco.mjtObj.mjOBJ_BODY, b, 'body')}"
@@ -107,6 +138,7 @@ class RerunRecorder:
         if f.t < self._next_log - 1e-9:  # the runner calls every tick; log every log_dt of simulated time
             return
         self._next_log += self._log_dt
+        self._t_last = f.t
         k = self._n
         self._t_ns[k] = round(f.t * 1e9)
         self._b_pos[k], self._b_quat[k] = f.body_xpos, f.body_xquat
@@ -120,27 +152,56 @@ class RerunRecorder:
             self._send()
 
     def end(self) -> None:
-        """Send what is buffered, wait until it is written, and close the sinks (the file gets its footer)."""
+        """Send what is buffered, close the file (with its footer) and the viewers' streams; keep serving."""
         if self._closed:
             return
         self._closed = True
-        atexit.unregister(self.end)
         try:
             if self._n:
                 self._send()
-            if not self._viewer:
-                self.stream.flush()
-                return
-            try:
-                self.stream.flush(timeout_sec=VIEWER_FLUSH_TIMEOUT_S)
-            except Exception as err:  # rerun's timeout error: an absent or slow viewer must not fail the run
-                logging.getLogger(__name__).warning("the rerun viewer did not take all data: %s", err)
+            if self._file is not None:
+                self._file.flush()  # blocks until written
+            self._check_viewers()
+            for rec in (self._viewers, self._server):
+                if rec is not None:
+                    try:
+                        rec.flush(timeout_sec=VIEWER_FLUSH_TIMEOUT_S)
+                    except Exception:  # rerun's timeout: a slow or absent viewer must not fail the run
+                        self.warn(f"the rerun viewer did not take all data within {VIEWER_FLUSH_TIMEOUT_S:g} s")
         finally:
-            self.stream.disconnect()  # closes the file with its footer
+            for w in self._watches:
+                w.stop()
+            for rec in (self._file, self._viewers):
+                if rec is not None:
+                    rec.disconnect()  # closes the file with its footer
+
+    def close(self) -> None:
+        """end(), then stop serving (the web viewer's data goes with it)."""
+        try:
+            self.end()
+        finally:
+            atexit.unregister(self.close)
+            if self._server is not None:
+                self._server.disconnect()
+                self._server = None
+
+    def _disconnect_all(self) -> None:
+        for rec in (self._file, self._viewers, self._server):
+            if rec is not None:
+                rec.disconnect()
+
+    def _check_viewers(self) -> None:
+        """One warning for each viewer that has gone away (the streams to it go on: rerun drops the data)."""
+        for w in self._watches:
+            if not getattr(w, "warned", False) and (w.gone or (self._closed and w.check())):
+                w.warned = True
+                keeps = f"; {self.rrd} keeps every frame" if self.rrd else ""
+                self.warn(f"the rerun viewer at {w.viewer.url} went away at t = {self._t_last:.1f} s; "
+                          f"the run goes on{keeps}")
 
     # ------------------------------------------------------------------------------------------
     def _log_static(self, cx: RunContext) -> None:
-        m, sc, rec = cx.model, cx.scenario, self.stream
+        m, sc, rec = cx.model, cx.scenario, self._tee
         B = mujoco.mjtObj
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         for g in range(m.ngeom):
@@ -173,20 +234,22 @@ class RerunRecorder:
                 quaternions=quat_wxyz_to_xyzw(np.array([ob.quat_wxyz for ob in sc.obstacles])),
                 colors=[(190, 90, 50)], fill_mode=rr.components.FillMode.Solid,
                 labels=[ob.name for ob in sc.obstacles]), static=True)
-        for name, rgba, label in (("gripper", (214, 39, 40), "r_Ad"), ("base", (31, 119, 180), "r_Bd")):
+        for name, label in (("gripper", "r_Ad"), ("base", "r_Bd")):
+            rgba = TRAIL_RGB[f"{name}_reference"]
             rec.log(f"world/reference/{name}", rr.Points3D([[0, 0, 0]], radii=0.025, colors=[rgba], labels=[label]),
                     static=True)
-        for name, rgba in zip(TRAILS, ((44, 160, 44), (23, 190, 207), (214, 39, 40), (31, 119, 180))):
-            rec.log(f"world/trails/{name}", rr.LineStrips3D.from_fields(colors=[rgba], radii=[0.004]), static=True)
+        for name in TRAILS:  # a reference's trail wider than its actual path's, so both show where they overlap
+            radius = 0.014 if name.endswith("_reference") else 0.006
+            rec.log(f"world/trails/{name}", rr.LineStrips3D.from_fields(colors=[TRAIL_RGB[name]], radii=[radius]),
+                    static=True)
         for entity, series in self._panels.items():
-            colors = [BOUND_RGBA if s in BOUND_SERIES else SERIES_RGBA[i % 3] for i, s in enumerate(series)]
-            rec.log(entity, rr.SeriesLines(names=list(series), colors=colors), static=True)
+            rec.log(entity, rr.SeriesLines(names=list(series), colors=series_colors(series)), static=True)
 
     def _log_events(self, t_ns: int, flags: tuple[bool, ...]) -> None:
-        self.stream.set_time(TIMELINE, duration=np.timedelta64(t_ns, "ns"))
+        self._tee.set_time(TIMELINE, duration=np.timedelta64(t_ns, "ns"))
         for kind, was, now in zip(WINDOW_KINDS, self._active, flags):
             if was != now:
-                self.stream.log("events/disturbances", rr.TextLog(f"{kind} {'starts' if now else 'ends'}",
+                self._tee.log("events/disturbances", rr.TextLog(f"{kind} {'starts' if now else 'ends'}",
                                                                   level="WARN" if now else "INFO"))
         self._active = flags
 
@@ -203,7 +266,7 @@ class RerunRecorder:
         return out
 
     def _send(self) -> None:
-        n, rec, cols = self._n, self.stream, self._columns
+        n, rec, cols = self._n, self._tee, self._columns
         times = [rr.TimeColumn(TIMELINE, duration=self._t_ns[:n].astype("timedelta64[ns]"))]
         for i, path in enumerate(self._body_paths):
             rec.send_columns(path, times, cols.transforms(self._b_pos[:n, i], quat_wxyz_to_xyzw(self._b_quat[:n, i])))
@@ -224,19 +287,45 @@ class RerunRecorder:
         for entity, series in self._panels.items():
             rec.send_columns(entity, times, cols.scalar_rows(np.column_stack([values[s] for s in series])))
         self._n = 0
-        # To a file alone, wait until the batch is written (the file then holds every frame sent so far);
-        # with a viewer, do not wait: a slow or absent viewer must not stall the simulation.
-        rec.flush(timeout_sec=0.0 if self._viewer else 1e38)
+        # Wait until the file has the batch (it then holds every frame sent so far); do not wait for a viewer:
+        # a slow or absent viewer must not stall the simulation.
+        for stream in self._streams:
+            stream.flush(timeout_sec=1e38 if stream is self._file else 0.0)
+        self._check_viewers()
         self._last_send = time.perf_counter()
 
 
-def make_recorder(rrd: str | None, spawn: bool, connect: str | None,
-                  application_id: str = "mmsim") -> RerunRecorder | None:
+class _Tee:
+    """The recorder's logging calls, made on every stream."""
+
+    def __init__(self, streams: list[rr.RecordingStream]):
+        self.streams = streams
+
+    def log(self, *args, **kw) -> None:
+        for s in self.streams:
+            s.log(*args, **kw)
+
+    def send_columns(self, *args, **kw) -> None:
+        for s in self.streams:
+            s.send_columns(*args, **kw)
+
+    def set_time(self, *args, **kw) -> None:
+        for s in self.streams:
+            s.set_time(*args, **kw)
+
+
+def make_recorder(rrd: str | None, spawn: bool, connect: str | None, serve: int | None = None,
+                  application_id: str = "mmsim", warn: Callable[[str], None] | None = None) -> RerunRecorder | None:
     """A recorder for the sinks asked for, or None when none is (then nothing is logged at all).
 
-    rrd: file to write; spawn: start a viewer and stream to it; connect: URL of a running viewer ("" for
-    rerun's default, `DEFAULT_URL`). Any combination works. Raises MmsimError naming the sink that fails.
+    rrd: file to write; spawn: start a native viewer (or use the one listening on rerun's port) and stream
+    to it; connect: a running viewer's URL or port ("" for rerun's default); serve: the web page's port
+    (0: any free one) to serve rerun's web viewer on from this process. Any combination works. Every
+    viewer is checked first: UsageError (bad input) when one cannot be had, MmsimError for a sink that fails.
     """
-    if rrd is None and not spawn and connect is None:
+    if rrd is None and not spawn and connect is None and serve is None:
         return None
-    return RerunRecorder(rrd=rrd, spawn=spawn, connect=connect, application_id=application_id)
+    viewers = ([connect_viewer(connect)] if connect is not None else []) + ([spawn_viewer()] if spawn else [])
+    viewers = list({v.url: v for v in viewers}.values())
+    ports = serve_ports(serve) if serve is not None else None
+    return RerunRecorder(rrd=rrd, viewers=tuple(viewers), serve=ports, application_id=application_id, warn=warn)
