@@ -13,6 +13,7 @@ import sys
 
 from mmsim.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, Parser, nonneg_int, positive_float,
                               positive_int)
+from mmsim.cli.recording_options import add_recording_options
 
 CONTROLLER_HELP = ("guarded (default): the paper's controller with the workspace safety filter, the reference "
                    "governor and separation regulation; paper: the paper's algorithm with its printed errors "
@@ -41,11 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run one scenario headless", description="Run one scenario headless.")
     run.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file (see scenarios/README.md)")
-    run.add_argument("--rrd", metavar="OUT.rrd", help="record to a rerun .rrd file (open it with `rerun OUT.rrd`)")
-    run.add_argument("--spawn", action="store_true", help="open a rerun viewer and stream to it")
-    run.add_argument("--connect", nargs="?", const="", metavar="URL",
-                     help="stream to a running rerun viewer (default URL: rerun's default)")
-    run.add_argument("--plot", metavar="OUT.png", help="draw the paper's Figures 3 and 4 (needs matplotlib)")
+    add_recording_options(run)  # --rrd/--save, --spawn, --connect/--url, --serve, --plot
     run.add_argument("--summary", metavar="OUT.json", help="write the summary JSON here (atomically)")
     run.add_argument("--seed", type=nonneg_int, metavar="N", help="random seed (default: the scenario's)")
     run.add_argument("--quiet", action="store_true",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from mmsim.cli.common import check_output, say_why, sigterm_as_interrupt
+from mmsim.cli.recording_options import check_plot, make_cli_recorder, serve_until_interrupted
 from mmsim.terminal import ProgressLine, bar_of
 
 
@@ -36,16 +37,9 @@ def run(args: argparse.Namespace) -> int:
 
     for path, flag in ((args.rrd, "--rrd"), (args.summary, "--summary"), (args.plot, "--plot")):
         check_output(path, flag)
+    check_plot(args.plot)
     scenario = with_overrides(load_scenario(args.scenario), duration=args.duration, seed=args.seed)
-    recorder = None
-    if args.rrd or args.spawn or args.connect is not None:
-        from mmsim.errors import MmsimError, UsageError
-        from mmsim.output.recording import make_recorder
-
-        try:
-            recorder = make_recorder(rrd=args.rrd, spawn=args.spawn, connect=args.connect)
-        except MmsimError as err:  # an output that cannot be opened is bad input
-            raise UsageError(str(err)) from None
+    recorder = make_cli_recorder(args)  # every viewer checked, before the run
     bar = None if args.quiet else ProgressLine(
         lambda t, total: f"{bar_of(t / total if total > 0 else 1.0)} {t:6.1f} / {total:.1f} s")
     sigterm_as_interrupt()
@@ -67,4 +61,6 @@ def run(args: argparse.Namespace) -> int:
         if args.rrd:
             print(f"  recording: {args.rrd}")
     say_why(result.verdict)
+    if recorder is not None and recorder.serving_url and not result.interrupted:
+        serve_until_interrupted(recorder)
     return result.verdict.exit_status
