@@ -1,10 +1,12 @@
-"""The paper's Figures 3 and 4 for one run, as a PNG (matplotlib, the optional `plot` extra).
+"""The paper's Figures 3 and 4 for one run, as PNG, PDF or SVG by the file's extension (matplotlib, the
+optional `plot` extra; `check_plot_output` checks both before a run).
 
 Left: Figure 3, the xy plane: the desired gripper path, the base path as the planner built it (the base
 reference), the actual wrist and base paths, obstacles. Right: Figure 4's panels, the tracking errors
 rho_B and rho_A, the shoulder-wrist distance against [P_min, P_max], the projected distance against its
 bounds at the actual wrist height (and the reference separation rho_r against [R_min, R_max]); below them
-S_BA and S_AB, v_B and omega_B. Disturbance windows are shaded on the time axes.
+S_BA and S_AB, v_B and omega_B. Disturbance windows are shaded on the time axes and the path's completion
+is a dotted line, both named in the legend; the time panels' legends stand beside them, off the curves.
 
 Drawn on a `Figure` with the Agg canvas: no pyplot, no global backend change, safe headless and in threads.
 """
@@ -15,14 +17,32 @@ import math
 
 import numpy as np
 
-from mmsim.errors import MmsimError
+from mmsim.errors import UsageError
 from mmsim.output.files import write_atomic
 from mmsim.output.result import Result
-from mmsim.scenario.types import Scenario
+from mmsim.scenario.types import WINDOW_KINDS, Scenario
 
 FIGSIZE_IN = (15.0, 9.0)  # width, height [inch]; the PNG is FIGSIZE_IN * dpi pixels
 PATH_SAMPLES = 500
 BOUND_STYLE = dict(color="0.45", lw=1.0, ls="--")
+FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}  # extension -> matplotlib format
+# The rerun recording's colours (mmsim.output.recording.blueprint.TRAIL_RGB), as matplotlib names them.
+WRIST, BASE, BASE_PLANNED = "tab:green", "tab:blue", "tab:orange"
+WINDOW_COLOURS = ("orange", "tab:cyan", "tab:pink", "tab:olive", "tab:brown")  # by WINDOW_KINDS order
+
+
+def plot_format(path: str) -> str:
+    """The format `path`'s extension names; UsageError for any other."""
+    ext = path[path.rfind("."):].lower() if "." in path.rsplit("/", 1)[-1] else ""
+    if ext not in FORMATS:
+        raise UsageError(f"--plot {path}: the extension names the format: .png, .pdf or .svg")
+    return FORMATS[ext]
+
+
+def check_plot_output(path: str) -> None:
+    """Before a run: the format exists and matplotlib is there to draw it (UsageError otherwise)."""
+    plot_format(path)
+    _matplotlib()
 
 
 def _matplotlib():
@@ -32,12 +52,13 @@ def _matplotlib():
         from matplotlib.patches import Rectangle
         from matplotlib.transforms import Affine2D
     except ImportError as err:
-        raise MmsimError("plotting needs matplotlib: pip install 'mmsim[plot]'") from err
+        raise UsageError("--plot: plotting needs matplotlib: pip install 'mmsim[plot]'") from err
     return Figure, FigureCanvasAgg, Rectangle, Affine2D
 
 
-def plot_result(result: Result, scenario: Scenario, out_png: str, dpi: int = 100) -> str:
-    """Draw Figures 3 and 4 of `result` to `out_png` (written atomically); returns the path."""
+def plot_result(result: Result, scenario: Scenario, out: str, dpi: int = 100) -> str:
+    """Draw Figures 3 and 4 of `result` to `out` (.png, .pdf or .svg, written atomically); returns the path."""
+    fmt = plot_format(out)
     Figure, FigureCanvasAgg, Rectangle, Affine2D = _matplotlib()
     fig = Figure(figsize=FIGSIZE_IN, dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
@@ -58,16 +79,16 @@ def plot_result(result: Result, scenario: Scenario, out_png: str, dpi: int = 100
     ax = fig.add_subplot(grid[:, 0])
     desired = scenario.path.sample(PATH_SAMPLES)
     ax.plot(desired[:, 0], desired[:, 1], color="0.6", lw=4, alpha=0.6, label="desired gripper path")
-    ax.plot(tm["x_Bd"], tm["y_Bd"], color="tab:blue", ls="--", label="planned base path (base reference)")
-    ax.plot(result.wrist[:, 0], result.wrist[:, 1], color="tab:red", lw=1.2, label="wrist centre (actual)")
-    ax.plot(result.base_pose[:, 0], result.base_pose[:, 1], color="tab:blue", lw=1.2, label="base (actual)")
+    ax.plot(tm["x_Bd"], tm["y_Bd"], color=BASE_PLANNED, ls="--", label="planned base path (base reference)")
+    ax.plot(result.wrist[:, 0], result.wrist[:, 1], color=WRIST, lw=1.2, label="wrist centre (actual)")
+    ax.plot(result.base_pose[:, 0], result.base_pose[:, 1], color=BASE, lw=1.2, label="base (actual)")
     for ob in scenario.obstacles:
         box = Rectangle((-ob.size[0], -ob.size[1]), 2 * ob.size[0], 2 * ob.size[1], color="sienna", alpha=0.6)
         box.set_transform(Affine2D().rotate(ob.yaw).translate(ob.pos[0], ob.pos[1]) + ax.transData)
         ax.add_patch(box)
     if t.size:
-        ax.plot(*result.base_pose[0, :2], "o", color="tab:blue", ms=6)
-        ax.plot(*result.wrist[0, :2], "o", color="tab:red", ms=6)
+        ax.plot(*result.base_pose[0, :2], "o", color=BASE, ms=6)
+        ax.plot(*result.wrist[0, :2], "o", color=WRIST, ms=6)
     ax.set(xlabel="x [m]", ylabel="y [m]", title="Figure 3: gripper path and planned base path")
     ax.set_aspect("equal", adjustable="datalim")  # metres alike on both axes; the panel keeps its size
     ax.legend(loc="best", fontsize=8)
@@ -99,16 +120,23 @@ def plot_result(result: Result, scenario: Scenario, out_png: str, dpi: int = 100
     a5.plot(t, tm["v_B"], label="v_B [m/s]")
     a5.plot(t, tm["omega_B"], label="omega_B [rad/s]")
     a5.set(xlabel="t [s]", title="base commands")
+    t_end = t[-1] if t.size else 0.0
     for a in axes:
         for d in scenario.windows():
-            a.axvspan(d.start, min(d.end, t[-1] if t.size else d.end), color="orange", alpha=0.12, lw=0)
-        if not math.isnan(result.completed_at):
-            a.axvline(result.completed_at, color="0.3", lw=0.8, ls=":")
-        a.legend(loc="upper right", fontsize=7, ncol=3)
+            colour = WINDOW_COLOURS[WINDOW_KINDS.index(d.kind) % len(WINDOW_COLOURS)]
+            a.axvspan(d.start, min(d.end, t_end), color=colour, alpha=0.15, lw=0,
+                      label=f"{d.kind.replace('_', ' ')} (disturbance)" if a is a1 else None)
+        if not math.isnan(result.completed_at):  # named once, in the first panel's legend
+            a.axvline(result.completed_at, color="0.3", lw=0.8, ls=":",
+                      label=f"path completed ({result.completed_at:.1f} s)" if a is a1 else None)
+        handles, labels = a.get_legend_handles_labels()
+        named = dict(zip(labels, handles))  # one entry for each kind of window
+        a.legend(named.values(), named.keys(), loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7,
+                 borderaxespad=0.0, frameon=False)
         a.grid(alpha=0.3)
     for a in axes[:-1]:
         a.tick_params(labelbottom=False)
 
-    write_atomic(out_png, lambda f: fig.savefig(f, format="png", dpi=dpi))
-    return out_png
+    write_atomic(out, lambda f: fig.savefig(f, format=fmt, dpi=dpi))
+    return out
 
