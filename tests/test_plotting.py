@@ -1,4 +1,5 @@
-"""plot_result draws Figures 3 and 4 to a PNG of the asked size, atomically, without pyplot."""
+"""plot_result draws Figures 3 and 4 to a PNG of the asked size (or PDF, SVG by the extension), atomically,
+without pyplot, with the disturbance windows and the completion in the legend."""
 
 from __future__ import annotations
 
@@ -8,9 +9,9 @@ import sys
 
 import pytest
 
-from mmsim.errors import MmsimError
+from mmsim.errors import MmsimError, UsageError
 from mmsim.paths import Line
-from mmsim.output.plotting import FIGSIZE_IN, plot_result
+from mmsim.output.plotting import FIGSIZE_IN, figure, plot_result
 from mmsim.sim.runner import Runner
 from mmsim.scenario.types import BaseHold, Obstacle, Scenario
 
@@ -61,3 +62,64 @@ def test_missing_matplotlib_is_a_clear_error(tmp_path, run, monkeypatch):
     with pytest.raises(MmsimError, match="needs matplotlib"):
         plot_result(result, sc, str(tmp_path / "fig.png"))
     assert not (tmp_path / "fig.png").exists()
+
+
+@pytest.mark.parametrize("ext, magic", [(".pdf", b"%PDF"), (".svg", b"<?xml"), (".PNG", b"\x89PNG")])
+def test_the_extension_decides_the_format(tmp_path, run, ext, magic):
+    result, sc = run
+    out = str(tmp_path / f"fig{ext}")
+    plot_result(result, sc, out, dpi=30)
+    with open(out, "rb") as f:
+        assert f.read(len(magic)) == magic
+
+
+def test_other_extensions_are_usage_errors(tmp_path, run):
+    result, sc = run
+    for name in ("fig.jpg", "fig", "fig.png.txt"):
+        with pytest.raises(UsageError, match=r"\.png, \.pdf or \.svg"):
+            plot_result(result, sc, str(tmp_path / name))
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_legend_names_the_windows_and_the_completion(run):
+    result, sc = run
+    fig = figure(result, sc, dpi=30)
+    figure3, tracking = fig.axes[0], fig.axes[1]
+    names = [t.get_text() for t in tracking.get_legend().get_texts()]
+    assert "base hold (disturbance)" in names
+    assert not result.completed  # 3 s: the path is not done, so no completion line
+    colours = {line.get_label(): line.get_color() for line in figure3.get_lines()}
+    assert colours["planned base path (base reference)"] != colours["base (actual)"]
+
+
+def test_completion_is_in_the_legend():
+    sc = Scenario(name="short", source="", path=Line((0.55, -0.15, 0.95), (0.9, -0.15, 0.95)), duration=8.0)
+    result = Runner(sc, controller="guarded").run()
+    assert result.completed
+    names = [t.get_text() for t in figure(result, sc, dpi=30).axes[1].get_legend().get_texts()]
+    assert f"path completed ({result.completed_at:.1f} s)" in names
+
+
+LINE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "scenarios", "line.toml")
+WITHOUT_MATPLOTLIB = "import sys; sys.modules['matplotlib'] = None; from mmsim.cli import main; sys.exit(main())"
+
+
+def test_cli_plot_with_another_extension_exits_2_before_the_run(tmp_path, capsys):
+    from mmsim.cli import main
+
+    summary = tmp_path / "s.json"
+    assert main(["run", LINE, "--plot", str(tmp_path / "fig.jpg"), "--summary", str(summary)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("mmsim: --plot ") and ".png, .pdf or .svg" in err
+    assert list(tmp_path.iterdir()) == []  # nothing ran, nothing written
+
+
+def test_cli_plot_without_matplotlib_exits_2_before_the_run(tmp_path):
+    import subprocess
+
+    summary, fig = tmp_path / "s.json", tmp_path / "fig.png"
+    proc = subprocess.run([sys.executable, "-c", WITHOUT_MATPLOTLIB, "run", LINE, "--plot", str(fig),
+                           "--summary", str(summary)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "needs matplotlib" in proc.stderr and "pip install" in proc.stderr
+    assert not summary.exists() and not fig.exists()

@@ -59,6 +59,13 @@ def _matplotlib():
 def plot_result(result: Result, scenario: Scenario, out: str, dpi: int = 100) -> str:
     """Draw Figures 3 and 4 of `result` to `out` (.png, .pdf or .svg, written atomically); returns the path."""
     fmt = plot_format(out)
+    fig = figure(result, scenario, dpi)
+    write_atomic(out, lambda f: fig.savefig(f, format=fmt, dpi=dpi))
+    return out
+
+
+def figure(result: Result, scenario: Scenario, dpi: int = 100):
+    """Figures 3 and 4 of `result` on a matplotlib Figure (Agg canvas): axes[0] is Figure 3, then the time panels."""
     Figure, FigureCanvasAgg, Rectangle, Affine2D = _matplotlib()
     fig = Figure(figsize=FIGSIZE_IN, dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
@@ -136,7 +143,5 @@ def plot_result(result: Result, scenario: Scenario, out: str, dpi: int = 100) ->
         a.grid(alpha=0.3)
     for a in axes[:-1]:
         a.tick_params(labelbottom=False)
-
-    write_atomic(out, lambda f: fig.savefig(f, format=fmt, dpi=dpi))
-    return out
+    return fig
 

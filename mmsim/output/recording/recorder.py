@@ -167,7 +167,8 @@ class RerunRecorder:
                     try:
                         rec.flush(timeout_sec=VIEWER_FLUSH_TIMEOUT_S)
                     except Exception:  # rerun's timeout: a slow or absent viewer must not fail the run
-                        self.warn(f"the rerun viewer did not take all data within {VIEWER_FLUSH_TIMEOUT_S:g} s")
+                        if not any(w.warned for w in self._watches):  # said once already
+                            self.warn(f"the rerun viewer did not take all data within {VIEWER_FLUSH_TIMEOUT_S:g} s")
         finally:
             for w in self._watches:
                 w.stop()
@@ -193,7 +194,7 @@ class RerunRecorder:
     def _check_viewers(self) -> None:
         """One warning for each viewer that has gone away (the streams to it go on: rerun drops the data)."""
         for w in self._watches:
-            if not getattr(w, "warned", False) and (w.gone or (self._closed and w.check())):
+            if not w.warned and (w.gone or (self._closed and w.check())):
                 w.warned = True
                 keeps = f"; {self.rrd} keeps every frame" if self.rrd else ""
                 self.warn(f"the rerun viewer at {w.viewer.url} went away at t = {self._t_last:.1f} s; "

@@ -191,6 +191,7 @@ class Watch:
     def __init__(self, viewer: Viewer):
         self.viewer = viewer
         self.gone = False
+        self.warned = False  # the recorder has said so
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"mmsim-watch-{viewer.port}", daemon=True)
         self._thread.start()
