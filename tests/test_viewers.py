@@ -6,6 +6,7 @@ or a malformed URL, `--serve` on a busy port), and a viewer that goes away mid-r
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -235,3 +236,46 @@ def test_serve_on_a_busy_port_exits_2(capsys):
         assert main(["run", str(LINE), "--serve", str(port)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith(f"mmsim: --serve {port}: cannot listen")
+
+
+XVFB = shutil.which("Xvfb")
+
+
+@pytest.mark.skipif(XVFB is None, reason="no Xvfb (apt-get install xvfb) to give the viewer a display")
+def test_spawn_opens_a_viewer_that_receives_the_whole_run(tmp_path, monkeypatch):
+    """On an X display (Xvfb), --spawn's viewer opens its window and gets every frame: a second rerun pulls
+    them from the viewer's own gRPC server and saves them."""
+    from mmsim.output.recording import make_recorder
+    from mmsim.paths import Line
+    from mmsim.scenario.types import Scenario
+    from mmsim.sim.runner import Runner
+
+    display = f":{free_port() % 500 + 100}"
+    xvfb = subprocess.Popen([XVFB, display, "-screen", "0", "1280x800x24"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    viewer = None
+    try:
+        time.sleep(1.0)
+        monkeypatch.setenv("DISPLAY", display)
+        monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+        try:
+            rec = make_recorder(None, spawn=True, connect=None, spawn_port=free_port())
+        except UsageError as err:  # e.g. no GPU driver, not even a software one (mesa-vulkan-drivers)
+            pytest.skip(f"no viewer on Xvfb here: {err}")
+        viewer = rec.viewers[0]
+        assert viewer.process is not None and viewer.process.poll() is None
+        sc = Scenario(name="spawned", source="", path=Line((0.55, -0.15, 0.95), (6.0, 1.0, 0.95)), duration=2.0)
+        Runner(sc, controller="paper", recorder=rec).run()
+        assert viewer.process.poll() is None, "the viewer stays open after the run"
+        port, received = free_port(), tmp_path / "pulled.rrd"
+        puller = RerunProcess("--connect", viewer.url, "--port", str(port), "--save", str(received), port=port)
+        assert wait_until(lambda: received.exists() and received.stat().st_size > 100_000)
+        time.sleep(1.0)
+        puller.stop()
+        assert_whole_run(entities(received), FRAMES_2S)
+    finally:
+        if viewer is not None and viewer.process is not None:
+            os.killpg(viewer.process.pid, signal.SIGKILL)
+            viewer.process.wait()
+        xvfb.terminate()
+        xvfb.wait()

@@ -40,7 +40,8 @@ from mmsim.output.recording.blueprint import (TIMELINE, TRAIL_RGB, TRAILS, bluep
                                               series_colors)
 from mmsim.output.recording.columns import Columns
 from mmsim.output.recording.shapes import circle, entity_name, geom_archetype, quat_wxyz_to_xyzw
-from mmsim.output.recording.viewers import Viewer, Watch, connect_viewer, serve_ports, spawn_viewer
+from mmsim.output.recording.viewers import (DEFAULT_GRPC_PORT, Viewer, Watch, connect_viewer, serve_ports,
+                                            spawn_viewer)
 from mmsim.scenario.types import WINDOW_KINDS
 
 VIEWER_FLUSH_TIMEOUT_S = 2.0  # end() waits at most this long for a viewer (gRPC) to take the data [s]
@@ -316,17 +317,19 @@ class _Tee:
 
 
 def make_recorder(rrd: str | None, spawn: bool, connect: str | None, serve: int | None = None,
-                  application_id: str = "mmsim", warn: Callable[[str], None] | None = None) -> RerunRecorder | None:
+                  application_id: str = "mmsim", warn: Callable[[str], None] | None = None,
+                  spawn_port: int = DEFAULT_GRPC_PORT) -> RerunRecorder | None:
     """A recorder for the sinks asked for, or None when none is (then nothing is logged at all).
 
-    rrd: file to write; spawn: start a native viewer (or use the one listening on rerun's port) and stream
-    to it; connect: a running viewer's URL or port ("" for rerun's default); serve: the web page's port
-    (0: any free one) to serve rerun's web viewer on from this process. Any combination works. Every
+    rrd: file to write; spawn: start a native viewer on spawn_port (or use the one listening there) and
+    stream to it; connect: a running viewer's URL or port ("" for rerun's default); serve: the web page's
+    port (0: any free one) to serve rerun's web viewer on from this process. Any combination works. Every
     viewer is checked first: UsageError (bad input) when one cannot be had, MmsimError for a sink that fails.
     """
     if rrd is None and not spawn and connect is None and serve is None:
         return None
-    viewers = ([connect_viewer(connect)] if connect is not None else []) + ([spawn_viewer()] if spawn else [])
-    viewers = list({v.url: v for v in viewers}.values())
+    viewers = [connect_viewer(connect)] if connect is not None else []
+    viewers += [spawn_viewer(spawn_port)] if spawn else []
+    viewers = list({v.url: v for v in viewers}.values())  # --spawn and --connect to the same viewer: once
     ports = serve_ports(serve) if serve is not None else None
     return RerunRecorder(rrd=rrd, viewers=tuple(viewers), serve=ports, application_id=application_id, warn=warn)
