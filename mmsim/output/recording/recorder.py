@@ -53,6 +53,8 @@ VISUAL_GROUP = 2  # Menagerie convention: visual geoms in group 2, collision geo
 BATCH_FRAMES = 1000
 SEND_PERIOD_S = 0.25
 PATH_SAMPLES = 500
+# The workspace's inner and outer bounds in the scene: greys, as the bounds in the plots; colours are for paths.
+BOUND_MIN_RGBA, BOUND_MAX_RGBA = (80, 80, 80, 160), (150, 150, 150, 160)
 _REFERENCES = ("x_Ad", "y_Ad", "z_Ad", "x_Bd", "y_Bd")
 
 
@@ -219,7 +221,7 @@ class RerunRecorder:
         rec.log(shoulder, rr.Transform3D(translation=m.site_pos[s]), static=True)
         wire = rr.components.FillMode.MajorWireframe
         rec.log(f"{shoulder}/workspace", rr.Ellipsoids3D(
-            radii=[sc.workspace.P_min, sc.workspace.P_max], colors=[(255, 160, 0, 90), (0, 170, 255, 90)],
+            radii=[sc.workspace.P_min, sc.workspace.P_max], colors=[BOUND_MIN_RGBA, BOUND_MAX_RGBA],
             fill_mode=wire, labels=["P_min", "P_max"]), static=True)
         rec.log(f"{shoulder}/shell", rr.Ellipsoids3D(
             radii=[cx.shell.P_min, cx.shell.P_max], colors=[(200, 200, 200, 40)] * 2, fill_mode=wire), static=True)
@@ -227,7 +229,7 @@ class RerunRecorder:
         z_floor = 0.002 - cx.base_height_m
         rec.log(f"world/robot/{entity_name(m, B.mjOBJ_BODY, cx.base_body, 'body')}/annulus", rr.LineStrips3D(
             [circle(sc.gains.R_min, z_floor), circle(sc.gains.R_max, z_floor)],
-            colors=[(255, 160, 0), (0, 170, 255)], labels=["R_min", "R_max"]), static=True)
+            colors=[BOUND_MIN_RGBA, BOUND_MAX_RGBA], labels=["R_min", "R_max"]), static=True)
         rec.log("world/path/desired", rr.LineStrips3D([sc.path.sample(PATH_SAMPLES)], colors=[(120, 120, 120)]),
                 static=True)
         if sc.obstacles:
