@@ -86,7 +86,8 @@ def figure(result: Result, scenario: Scenario, dpi: int = 100):
     ax = fig.add_subplot(grid[:, 0])
     desired = scenario.path.sample(PATH_SAMPLES)
     ax.plot(desired[:, 0], desired[:, 1], color="0.6", lw=4, alpha=0.6, label="desired gripper path")
-    ax.plot(tm["x_Bd"], tm["y_Bd"], color=BASE_PLANNED, ls="--", label="planned base path (base reference)")
+    ax.plot(tm["x_Bd"], tm["y_Bd"], color=BASE_PLANNED, ls="--", lw=1.4, zorder=3,  # dashes over the actual base
+            label="planned base path (base reference)")
     ax.plot(result.wrist[:, 0], result.wrist[:, 1], color=WRIST, lw=1.2, label="wrist centre (actual)")
     ax.plot(result.base_pose[:, 0], result.base_pose[:, 1], color=BASE, lw=1.2, label="base (actual)")
     for ob in scenario.obstacles:
