@@ -15,7 +15,7 @@ import time
 
 from mmsim.errors import UsageError
 
-WEB_PORT = 9090  # rerun's default port for its web viewer's page
+WEB_PORT = 9090  # rerun's default port for its web viewer's page (here: importing mmsim.output.recording imports rerun)
 
 
 def port_number(text: str) -> int:

@@ -178,6 +178,8 @@ class RerunRecorder:
             for rec in (self._file, self._viewers):
                 if rec is not None:
                     rec.disconnect()  # closes the file with its footer
+            if self._server is None:
+                atexit.unregister(self.close)  # nothing left to close
 
     def close(self) -> None:
         """end(), then stop serving (the web viewer's data goes with it)."""

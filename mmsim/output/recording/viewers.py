@@ -25,7 +25,6 @@ import urllib.parse
 from mmsim.errors import UsageError
 
 DEFAULT_GRPC_PORT = 9876  # rerun's: a spawned viewer listens here; a rerun+http:// URL without a port means it
-DEFAULT_WEB_PORT = 9090  # rerun's port for the web viewer's page
 SCHEMES = {"rerun+http": DEFAULT_GRPC_PORT, "rerun+https": 443, "rerun": 443}  # rerun:// is rerun+https://
 PROBE_TIMEOUT_S = 1.0  # a viewer that does not accept a TCP connection within this does not answer [s]
 SPAWN_LISTEN_S = 20.0  # a spawned viewer must listen within this [s]
