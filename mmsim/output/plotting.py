@@ -52,7 +52,7 @@ def _matplotlib():
         from matplotlib.patches import Rectangle
         from matplotlib.transforms import Affine2D
     except ImportError as err:
-        raise UsageError("--plot: plotting needs matplotlib: pip install 'mmsim[plot]'") from err
+        raise UsageError("--plot: plotting needs matplotlib: pip install matplotlib (or mmsim's `plot` extra)") from err
     return Figure, FigureCanvasAgg, Rectangle, Affine2D
 
 
