@@ -281,11 +281,11 @@ def test_spawn_opens_a_viewer_that_receives_the_whole_run(tmp_path, monkeypatch)
         xvfb.wait()
 
 
-LONG = "duration = 240.0\n[path]\ntype = 'line'\nstart = [0.55, -0.15, 0.95]\nend = [80.0, -0.15, 0.95]\n"
+LONG = "duration = 150.0\n[path]\ntype = 'line'\nstart = [0.55, -0.15, 0.95]\nend = [80.0, -0.15, 0.95]\n"
 
 
 def test_cli_viewer_gone_mid_run_is_one_warning_line_and_the_rrd_is_whole(tmp_path, saving_viewer):
-    """The viewer is stopped a moment into a 240 s run: one `mmsim: warning:` line, none of rerun's own, the
+    """The viewer is stopped a moment into a 150 s run: one `mmsim: warning:` line, none of rerun's own, the
     run finishes with its own status and the .rrd has every frame."""
     viewer, _ = saving_viewer
     scenario, rrd = tmp_path / "long.toml", tmp_path / "kept.rrd"
@@ -294,12 +294,12 @@ def test_cli_viewer_gone_mid_run_is_one_warning_line_and_the_rrd_is_whole(tmp_pa
     assert wait_until(rrd.exists)
     viewer.stop()
     out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 1, err  # 80 m is not done in 240 s: the run's own status
+    assert proc.returncode == 1, err  # 80 m is not done in 150 s: the run's own status
     lines = err.splitlines()
     assert all(ln.startswith("mmsim: ") for ln in lines), "rerun's own lines leaked: " + err
     warnings = [ln for ln in lines if ln.startswith("mmsim: warning: ")]
     assert len(warnings) == 1 and "went away at t = " in warnings[0] and f"{rrd} keeps every frame" in warnings[0]
-    assert_whole_run(entities(rrd), 12000)  # 240 s at 50 Hz, from t = 0
+    assert_whole_run(entities(rrd), 7500)  # 150 s at 50 Hz, from t = 0
 
 
 def test_screenshot_script_is_importable_without_chromium():
