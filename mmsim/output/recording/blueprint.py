@@ -52,7 +52,7 @@ def series_colors(series: tuple[str, ...]) -> list[tuple[int, int, int, int]]:
 
 
 def panel_title(entity: str, series: tuple[str, ...]) -> str:
-    """A Figure 4 panel's title says what each colour is, e.g. `shoulder-wrist distance [m]: P blue, bounds grey`."""
+    """A panel title that says what each colour is: `shoulder-wrist distance [m]: P blue, [P_min, P_max] grey`."""
     parts = [f"{s} {SERIES_COLOUR_NAMES[i % len(SERIES_RGBA)]}" for i, s in enumerate(series) if s not in BOUND_SERIES]
     bounds = [s for s in series if s in BOUND_SERIES]
     if bounds:
@@ -96,9 +96,10 @@ def blueprint(panels: dict[str, tuple[str, ...]] = PANELS, eye: rrb.EyeControls3
               for e in panels if e not in figure4]
     scene = rrb.Spatial3DView(origin="world", name="scene", time_ranges=trails, eye_controls=eye,
                               line_grid=rrb.LineGrid3D(visible=True, spacing=0.5))
+    tabs = rrb.Tabs(*others, rrb.TextLogView(origin="events", name="events"))
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(scene, rrb.Tabs(*others, rrb.TextLogView(origin="events", name="events")), row_shares=[3, 1.3]),
+            rrb.Vertical(scene, tabs, row_shares=[3, 1.3]),
             rrb.Vertical(*column, name="Figure 4"),
             column_shares=[1.25, 1],
         ),
