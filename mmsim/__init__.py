@@ -5,12 +5,14 @@ Egerstedt & Hu, "Coordinated Trajectory Following for Mobile Manipulation" (ICRA
 its printed formulas are wrong (docs/paper.md), with a guarded variant that holds the workspace.
 
     import mmsim
-    result = mmsim.Runner(mmsim.load_scenario("scenarios/u_turn.toml")).run()
+    result = mmsim.Runner(mmsim.load_scenario("u_turn")).run()   # a shipped scenario, or a file's path
 
 The names below are imported on first use, so `import mmsim.model.kinematics` stays free of MuJoCo.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.1.0"  # the one place the version is written (pyproject.toml and `mmsim --version` read it)
+# The distribution's name on the package index, which install hints name ("mmsim" there is another project).
+DISTRIBUTION = "mmsim-xr4000"
 
 _EXPORTS = {
     "Runner": "mmsim.sim.runner",
@@ -24,7 +26,7 @@ _EXPORTS = {
     "Command": "mmsim.control.api",
     "Tick": "mmsim.control.api",
 }
-__all__ = ["__version__", *_EXPORTS]
+__all__ = ["__version__", "DISTRIBUTION", *_EXPORTS]
 
 
 def __getattr__(name: str):

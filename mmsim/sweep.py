@@ -22,13 +22,14 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from mmsim import DISTRIBUTION
 from mmsim.errors import MmsimError, UsageError
 from mmsim.output.verdict import Verdict, worst
 from mmsim.scenario.types import ActuatorWeakness, Disturbance, Obstacle, OdometryNoise, Push, Scenario
 
 MIN_WINDOW_S = 0.1  # [s] a scaled disturbance window is never shorter than this
 SEED_BOUND = 2**31  # trial run seeds are drawn from [0, SEED_BOUND)
-RAY_HINT = "pip install 'mmsim[cluster]'"
+RAY_HINT = f"pip install '{DISTRIBUTION}[cluster]'"
 
 Progress = Callable[[int, int], None]  # (trials done, trials in all)
 

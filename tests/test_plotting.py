@@ -58,6 +58,6 @@ def test_does_not_touch_pyplot(tmp_path, run):
 def test_missing_matplotlib_is_a_clear_error(tmp_path, run, monkeypatch):
     result, sc = run
     monkeypatch.setitem(sys.modules, "matplotlib.figure", None)  # makes the import fail
-    with pytest.raises(MmsimError, match="needs matplotlib"):
+    with pytest.raises(MmsimError, match=r"needs matplotlib: pip install 'mmsim-xr4000\[plot\]'"):
         plot_result(result, sc, str(tmp_path / "fig.png"))
     assert not (tmp_path / "fig.png").exists()

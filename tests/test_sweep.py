@@ -265,7 +265,7 @@ def test_ray_gives_the_process_pool_rows(ray, base_stuck, sweep_rows):
 
 def test_without_ray_the_error_says_what_to_install(base_stuck, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
-    with pytest.raises(MmsimError, match=r"pip install 'mmsim\[cluster\]'"):
+    with pytest.raises(MmsimError, match=r"pip install 'mmsim-xr4000\[cluster\]'"):
         run_trials(base_stuck, draw_trials(base_stuck, 1, SEED), ray_address="")
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from mmsim import __version__
 from mmsim.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, Parser, nonneg_int, positive_float,
                               positive_int)
 
@@ -29,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Exit status: 0 success, 1 workspace violated or task failed, 2 bad input, "
         "3 simulation fault, 130 interrupted.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
 
     def controller_options(p: argparse.ArgumentParser) -> None:
@@ -55,7 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
     check = sub.add_parser("check", help="run scenarios and fail if any violates the workspace",
                            description="Run the shipped scenarios (or those named); exit 1 if any violates the "
                            "workspace or does not complete its path.")
-    check.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="scenario files (default: all shipped)")
+    check.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                       help="scenario files or shipped names (default: every scenario in the checkout's "
+                       "scenarios/ when run inside an mmsim checkout, else the installed ones)")
     controller_options(check)
 
     sweep = sub.add_parser("sweep", help="randomized trials of one scenario",

@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from mmsim import DISTRIBUTION
 from mmsim.errors import MmsimError
 from mmsim.output.files import write_atomic
 from mmsim.output.result import Result
@@ -32,7 +33,7 @@ def _matplotlib():
         from matplotlib.patches import Rectangle
         from matplotlib.transforms import Affine2D
     except ImportError as err:
-        raise MmsimError("plotting needs matplotlib: pip install 'mmsim[plot]'") from err
+        raise MmsimError(f"plotting needs matplotlib: pip install '{DISTRIBUTION}[plot]'") from err
     return Figure, FigureCanvasAgg, Rectangle, Affine2D
 
 
