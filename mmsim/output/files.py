@@ -1,33 +1,37 @@
 """Writing output files whole or not at all: a temporary file beside the target, renamed into place.
 
-The file gets the permissions the user's umask gives any new file (mkstemp alone would make it 0600).
+The temporary file is created with mode 0666 and the kernel applies the user's umask (and a folder's
+default ACL), so the result has the permissions any new file gets; mkstemp would make it 0600.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import tempfile
+import secrets
 from collections.abc import Callable
 from typing import IO
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+def _create_beside(path: str) -> tuple[int, str]:
+    """A new file `.tmp-XXXXXXXX<suffix>` in path's folder, open for writing: (fd, its path)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    suffix = os.path.splitext(path)[1]
+    while True:
+        tmp = os.path.join(folder, f".tmp-{secrets.token_hex(4)}{suffix}")
+        try:
+            return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o666), tmp
+        except FileExistsError:
+            continue
 
 
 def write_atomic(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> None:
     """Call write(file) on a temporary file in path's folder, then rename it to path."""
     path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    suffix = os.path.splitext(path)[1]
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=suffix, dir=folder)
+    fd, tmp = _create_beside(path)
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
-        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
