@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from mmsim.cli.common import EXIT_INTERRUPTED, say_why, sigterm_as_interrupt
@@ -10,17 +11,37 @@ from mmsim.output.verdict import worst
 
 
 def shipped_scenarios() -> list[Path]:
-    """The shipped scenario files: scenarios/ beside models/ (repository or installed package data)."""
-    from mmsim.model.robot import model_dir
+    """What `mmsim check` runs with no arguments: the checkout's scenarios/ if the current folder is in an
+    mmsim checkout, else the installed ones (`mmsim.scenario.shipped`)."""
+    from mmsim.scenario.shipped import scenario_dir, scenario_files
 
-    return sorted((model_dir().parent.parent / "scenarios").glob("*.toml"))
+    return scenario_files(scenario_dir())
+
+
+def _shown(folder: Path) -> str:
+    """The folder relative to the current one when it is inside it, else absolute; with a trailing slash."""
+    folder = folder.resolve()
+    try:
+        folder = folder.relative_to(Path.cwd().resolve())
+    except ValueError:
+        pass
+    return os.path.join(str(folder), "")
 
 
 def check(args: argparse.Namespace) -> int:
+    from mmsim.errors import UsageError
     from mmsim.scenario.loader import load_scenario, with_overrides
+    from mmsim.scenario.shipped import scenario_dir, scenario_files
     from mmsim.sim.runner import Runner
 
-    paths = [Path(p) for p in args.scenarios] or shipped_scenarios()
+    paths = list(args.scenarios)
+    if not paths:  # the checkout's scenarios/ or the installed ones: say which
+        folder = scenario_dir()
+        paths = scenario_files(folder)
+        if not paths:
+            raise UsageError(f"no scenario files (*.toml) in {folder}")
+        n = len(paths)
+        print(f"mmsim: checking {n} scenario{'s' * (n != 1)} in {_shown(folder)}", flush=True)
     scenarios = [with_overrides(load_scenario(p), duration=args.duration) for p in paths]  # all, before running
     runners = [Runner(sc, controller=args.controller, ik=args.ik) for sc in scenarios]  # every input checked first
     sigterm_as_interrupt()

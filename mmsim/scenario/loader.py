@@ -19,6 +19,7 @@ from pathlib import Path as FilePath
 from mmsim.errors import PathError, ScenarioError
 from mmsim.model.spec import ARM_BODIES, ARM_JOINTS
 from mmsim.paths import Arc, FigureEight, Line, Path, Polyline, Sine, Spline
+from mmsim.scenario import shipped
 from mmsim.scenario.toml_table import REQUIRED, Table, numbers
 from mmsim.scenario.types import (ActuatorWeakness, BaseHold, Disturbance, Gains, Guard, Obstacle, OdometryNoise,
                                   Push, Rates, Scenario, Start, Sweep, Workspace)
@@ -228,7 +229,13 @@ def parse_scenario(text: str, source: str) -> Scenario:
 
 
 def read_scenario(path: str | os.PathLike) -> Scenario:
-    """Read and parse a scenario file (schema checks only); problems raise ScenarioError naming the file."""
+    """Read and parse a scenario file (schema checks only); problems raise ScenarioError naming the file.
+
+    A bare name ("u_turn": no folder, no `.toml`) is a shipped scenario, or the checkout's when the current
+    folder is in an mmsim checkout (`mmsim.scenario.shipped`).
+    """
+    if shipped.is_name(path):
+        path = shipped.resolve(os.fspath(path))
     source = os.fspath(path)
     try:
         raw = FilePath(source).read_bytes()
@@ -246,7 +253,8 @@ def read_scenario(path: str | os.PathLike) -> Scenario:
 
 
 def load_scenario(path: str | os.PathLike, robot=None) -> Scenario:
-    """Read, parse and check a scenario file against the robot (default: the shipped model's).
+    """Read, parse and check a scenario file, or a shipped scenario by name, against the robot (default: the
+    shipped model's).
 
     robot: anything with `geometry` and `limits` (a `mmsim.model.robot.Robot`). Every problem raises
     ScenarioError naming the file and the field.
