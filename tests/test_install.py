@@ -1,4 +1,4 @@
-"""The installed package (not this checkout) finds its model and the shipped scenarios.
+"""The installed package (not this checkout): its data, its metadata, and the command, run from outside.
 
 The rest of the suite imports mmsim from the checkout; this test runs Python from an empty folder, so
 it sees what `pip install .` put in site-packages (as CI and the README install it).
@@ -6,33 +6,68 @@ it sees what `pip install .` put in site-packages (as CI and the README install 
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-PROBE = (
-    "import mmsim, mmsim.model.robot, mmsim.cli.check_command; "
-    "print(mmsim.__file__); print(mmsim.model.robot.scene_path()); print(len(mmsim.cli.check_command.shipped_scenarios()))"
-)
+PROBE = """
+import json, importlib.metadata as md, mmsim, mmsim.model.robot, mmsim.cli.check_command as c
+dist = md.distribution(mmsim.DISTRIBUTION)
+print(json.dumps({"package": mmsim.__file__, "scene": str(mmsim.model.robot.scene_path()),
+                  "scenarios": [str(p) for p in c.shipped_scenarios()], "version": mmsim.__version__,
+                  "metadata": {k: dist.metadata.get_all(k) for k in ("Name", "Version", "License-Expression",
+                               "License-File", "Requires-Python", "Classifier")},
+                  "files": [str(f) for f in dist.files]}))
+"""
 
 
-def test_installed_package_has_its_data(tmp_path):
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
+    """What the probe prints from an empty folder, or a skip when the installed mmsim is the checkout."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    proc = subprocess.run([sys.executable, "-c", PROBE], cwd=tmp_path, env=env, capture_output=True, text=True)
+    cwd = tmp_path_factory.mktemp("outside")
+    proc = subprocess.run([sys.executable, "-c", PROBE], cwd=cwd, env=env, capture_output=True, text=True)
     if "No module named 'mmsim'" in proc.stderr:
         pytest.skip("mmsim is not installed in this environment (only the checkout is on the path)")
     assert proc.returncode == 0, proc.stderr
-    package, scene, n_scenarios = proc.stdout.split("\n")[:3]
-    if Path(package).resolve().parent == ROOT / "mmsim":
+    found = json.loads(proc.stdout)
+    if Path(found["package"]).resolve().parent == ROOT / "mmsim":
         pytest.skip("mmsim is installed in editable mode: its data is the checkout's")
-    assert Path(scene).is_file() and Path(scene).resolve().parent != ROOT / "models" / "xr4000_puma560"
-    assert int(n_scenarios) == len(list((ROOT / "scenarios").glob("*.toml")))
-    # And the command runs a shipped scenario from there.
+    return found, cwd, env
+
+
+def test_installed_package_has_its_data(installed):
+    found, cwd, env = installed
+    scene = Path(found["scene"])
+    assert scene.is_file() and scene.resolve().parent != ROOT / "models" / "xr4000_puma560"
+    names = sorted(Path(p).name for p in found["scenarios"])
+    assert names == sorted(p.name for p in (ROOT / "scenarios").glob("*.toml"))
+    assert "mmsim/py.typed" in found["files"]
+    # The command runs the installed scenarios from there, and says so.
     mmsim = Path(sys.executable).parent / "mmsim"
-    check = subprocess.run([str(mmsim), "check", "--duration", "3"], cwd=tmp_path, env=env,
+    check = subprocess.run([str(mmsim), "check", "--duration", "1"], cwd=cwd, env=env,
                            capture_output=True, text=True)
-    assert check.returncode == 1 and check.stdout.count("\n") == int(n_scenarios), check.stderr  # 3 s: not done
+    folder = Path(found["scenarios"][0]).parent
+    lines = check.stdout.splitlines()
+    assert lines[0] == f"mmsim: checking {len(names)} scenarios in {folder}/", check.stderr
+    assert check.returncode == 1  # 1 s: no path is done
+    assert sum(ln.startswith("INCOMPLETE") for ln in lines) == len(names)
+
+
+def test_installed_metadata(installed):
+    found, cwd, env = installed
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    meta = found["metadata"]
+    assert meta["Name"] == [project["name"]] and meta["Version"] == [found["version"]]
+    assert meta["License-Expression"] == ["MIT"] and meta["License-File"] == ["LICENSE"]
+    assert meta["Requires-Python"] == [project["requires-python"]]
+    assert meta["Classifier"] == project["classifiers"]
+    version = subprocess.run([str(Path(sys.executable).parent / "mmsim"), "--version"], cwd=cwd, env=env,
+                             capture_output=True, text=True)
+    assert version.returncode == 0 and version.stdout == f"mmsim {found['version']}\n"

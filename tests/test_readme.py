@@ -1,5 +1,9 @@
-"""README.md's set-up commands are the ones CI runs."""
+"""README.md's set-up commands are the ones CI runs, and its Python example runs."""
 
+import os
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -24,3 +28,11 @@ def test_readme_main_job_runs_a_shipped_scenario_to_an_rrd():
     words = main_job[0].split()
     scenario = words[words.index("run") + 1]
     assert (ROOT / scenario).is_file() and words[words.index("--rrd") + 1].endswith(".rrd")
+
+
+def test_readme_python_example_runs_from_any_folder(tmp_path):
+    (example,) = re.findall(r"^```python\n(.*?)^```", (ROOT / "README.md").read_text(), flags=re.S | re.M)
+    probe = example + "\nassert result.summary()['scenario'] == 'u_turn' and result.P_step.size > 0\n"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}  # this checkout's mmsim, run from an unrelated folder
+    proc = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
