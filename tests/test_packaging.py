@@ -20,7 +20,7 @@ PROJECT = PYPROJECT["project"]
 # Every place that tells a user what to install: the package's messages and the documentation.
 HINT_FILES = sorted([*(ROOT / "mmsim").rglob("*.py"), *ROOT.glob("*.md"), *ROOT.glob("*/*.md"),
                      *ROOT.glob("*/*/*.md")])
-PIP_INSTALL = re.compile(r"pip install\s+(?:-\S+\s+)*['\"]?([^\s'\"]+)")
+PIP_INSTALL = re.compile(r"pip install\s+(?:-\S+\s+)*['\"]?([^\s'\"`]+)")
 
 
 def _lower_bounds_module():
@@ -51,7 +51,7 @@ def test_the_distribution_name_is_the_one_the_hints_use():
     assert PROJECT["scripts"] == {"mmsim": "mmsim.cli:main"}
 
 
-def test_every_install_hint_names_the_distribution_or_a_folder():
+def test_no_install_hint_fetches_the_other_mmsim():
     hints = {}
     for path in HINT_FILES:
         for target in PIP_INSTALL.findall(path.read_text(encoding="utf-8")):
