@@ -42,7 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="simulated seconds (default: the scenario's duration)")
 
     run = sub.add_parser("run", help="run one scenario headless", description="Run one scenario headless.")
-    run.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file (see scenarios/README.md)")
+    run.add_argument("scenario", metavar="SCENARIO.toml",
+                     help="scenario file (see scenarios/README.md), or a shipped scenario's name (u_turn)")
     run.add_argument("--rrd", metavar="OUT.rrd", help="record to a rerun .rrd file (open it with `rerun OUT.rrd`)")
     run.add_argument("--spawn", action="store_true", help="open a rerun viewer and stream to it")
     run.add_argument("--connect", nargs="?", const="", metavar="URL",
