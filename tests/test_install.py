@@ -17,10 +17,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBE = """
-import json, importlib.metadata as md, mmsim, mmsim.model.robot, mmsim.cli.check_command as c
+import json, importlib.metadata as md, mmsim, mmsim.model.robot, mmsim.scenario.shipped as sh
 dist = md.distribution(mmsim.DISTRIBUTION)
 print(json.dumps({"package": mmsim.__file__, "scene": str(mmsim.model.robot.scene_path()),
-                  "scenarios": [str(p) for p in c.shipped_scenarios()], "version": mmsim.__version__,
+                  "scenarios": [str(p) for p in sh.scenario_files(sh.scenario_dir())], "version": mmsim.__version__,
                   "metadata": {k: dist.metadata.get_all(k) for k in ("Name", "Version", "License-Expression",
                                "License-File", "Requires-Python", "Classifier")},
                   "files": [str(f) for f in dist.files]}))

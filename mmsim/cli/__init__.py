@@ -56,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     controller_options(run)
 
     check = sub.add_parser("check", help="run scenarios and fail if any violates the workspace",
-                           description="Run the shipped scenarios (or those named); exit 1 if any violates the "
+                           description="Run the scenarios named, or else every one in the checkout's scenarios/ "
+                           "(inside an mmsim checkout) or the installed ones; exit 1 if any violates the "
                            "workspace or does not complete its path.")
     check.add_argument("scenarios", nargs="*", metavar="SCENARIO",
                        help="scenario files or shipped names (default: every scenario in the checkout's "

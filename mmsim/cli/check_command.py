@@ -11,8 +11,8 @@ from mmsim.output.verdict import worst
 
 
 def shipped_scenarios() -> list[Path]:
-    """What `mmsim check` runs with no arguments: the checkout's scenarios/ if the current folder is in an
-    mmsim checkout, else the installed ones (`mmsim.scenario.shipped`)."""
+    """The files a bare `mmsim check` runs: the checkout's scenarios/ inside an mmsim checkout, else the
+    installed ones (`mmsim.scenario.shipped`)."""
     from mmsim.scenario.shipped import scenario_dir, scenario_files
 
     return scenario_files(scenario_dir())
