@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from mmsim import DISTRIBUTION
 from mmsim.errors import UsageError
 from mmsim.output.files import write_atomic
 from mmsim.output.result import Result
@@ -52,7 +53,7 @@ def _matplotlib():
         from matplotlib.patches import Rectangle
         from matplotlib.transforms import Affine2D
     except ImportError as err:
-        raise UsageError("--plot: plotting needs matplotlib: pip install matplotlib (or mmsim's `plot` extra)") from err
+        raise UsageError(f"--plot: plotting needs matplotlib: pip install '{DISTRIBUTION}[plot]'") from err
     return Figure, FigureCanvasAgg, Rectangle, Affine2D
 
 
