@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 
 from mmsim.errors import ModelError
+from mmsim.model import meshes as puma_meshes
 from mmsim.model.kinematics import unicycle_to_planar
 from mmsim.model.spec import ARM_BODIES, ARM_JOINTS, BASE_JOINTS, JOINTS, ArmGeometry, RobotLimits
 
@@ -45,10 +46,19 @@ def scene_path() -> Path:
     return model_dir() / "scene.xml"
 
 
-def load_scene(edit: Callable[[mujoco.MjSpec], None] | None = None) -> mujoco.MjModel:
-    """Compile scene.xml, after `edit` (for example adding a scenario's obstacles) has changed its spec."""
+def load_scene(edit: Callable[[mujoco.MjSpec], None] | None = None, meshes: bool | None = None) -> mujoco.MjModel:
+    """Compile scene.xml, after `edit` (for example adding a scenario's obstacles) has changed its spec.
+
+    meshes: give the arm rtb-data's Puma560 link meshes as its visual geoms (`mmsim.model.meshes`; the physics
+    is the same); None (the default) when rtb-data is installed, False for the primitives.
+    """
+    folder = None if meshes is False else puma_meshes.mesh_folder()
+    if meshes and folder is None:
+        raise ModelError(f"the Puma560 meshes come from rtb-data, which is not installed: {puma_meshes.HINT}")
     try:
         spec = mujoco.MjSpec.from_file(str(scene_path()))
+        if folder is not None:
+            puma_meshes.add_puma_meshes(spec, folder)
         if edit is not None:
             edit(spec)
         return spec.compile()
