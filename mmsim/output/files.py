@@ -18,20 +18,34 @@ def _umask() -> int:
     return mask
 
 
+class PendingFile:
+    """A temporary file beside `path` (same extension), for an output written over a long time (a video):
+    commit() renames it to `path` with the umask's permissions, discard() removes it."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = os.fspath(path)
+        folder = os.path.dirname(os.path.abspath(self.path))
+        fd, self.tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(self.path)[1], dir=folder)
+        os.close(fd)
+
+    def commit(self) -> None:
+        os.chmod(self.tmp, 0o666 & ~_umask())
+        os.replace(self.tmp, self.path)
+
+    def discard(self) -> None:
+        if os.path.exists(self.tmp):
+            os.unlink(self.tmp)
+
+
 def write_atomic(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> None:
     """Call write(file) on a temporary file in path's folder, then rename it to path."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    suffix = os.path.splitext(path)[1]
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=suffix, dir=folder)
+    pending = PendingFile(path)
     try:
-        with os.fdopen(fd, "wb") as f:
+        with open(pending.tmp, "wb") as f:
             write(f)
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
+        pending.commit()
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        pending.discard()
         raise
 
 
