@@ -21,6 +21,7 @@ CONTROLLER_HELP = ("guarded (default): the paper's controller with the workspace
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from mmsim.cli.video_options import add_video_options
     from mmsim.control.registry import IK_NAMES
 
     parser = Parser(
@@ -51,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true",
                      help="no progress bar and no closing summary (a failed run still says why)")
     controller_options(run)
+    add_video_options(run)
 
     check = sub.add_parser("check", help="run scenarios and fail if any violates the workspace",
                            description="Run the shipped scenarios (or those named); exit 1 if any violates the "

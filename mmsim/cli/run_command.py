@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from mmsim.cli.common import check_output, say_why, sigterm_as_interrupt
+from mmsim.cli.video_options import video_recorder
 from mmsim.terminal import ProgressLine, bar_of
 
 
@@ -37,6 +38,7 @@ def run(args: argparse.Namespace) -> int:
     for path, flag in ((args.rrd, "--rrd"), (args.summary, "--summary"), (args.plot, "--plot")):
         check_output(path, flag)
     scenario = with_overrides(load_scenario(args.scenario), duration=args.duration, seed=args.seed)
+    video = video_recorder(args)
     recorder = None
     if args.rrd or args.spawn or args.connect is not None:
         from mmsim.errors import MmsimError, UsageError
@@ -46,6 +48,10 @@ def run(args: argparse.Namespace) -> int:
             recorder = make_recorder(rrd=args.rrd, spawn=args.spawn, connect=args.connect)
         except MmsimError as err:  # an output that cannot be opened is bad input
             raise UsageError(str(err)) from None
+    if video is not None:
+        from mmsim.output.frames import Recorders
+
+        recorder = video if recorder is None else Recorders(recorder, video)
     bar = None if args.quiet else ProgressLine(
         lambda t, total: f"{bar_of(t / total if total > 0 else 1.0)} {t:6.1f} / {total:.1f} s")
     sigterm_as_interrupt()
@@ -66,5 +72,7 @@ def run(args: argparse.Namespace) -> int:
         print(human_summary(summary, scenario.name))
         if args.rrd:
             print(f"  recording: {args.rrd}")
+        if video is not None:
+            print(f"  video: {args.video}, {video.frames} frames")
     say_why(result.verdict)
     return result.verdict.exit_status

@@ -1,0 +1,40 @@
+"""A run as a video (`mmsim run --video OUT.mp4|OUT.gif`, the optional extra `video`).
+
+    from mmsim.output.video import VideoRecorder, VideoSettings, check_video
+    check_video(VideoSettings("u_turn.mp4", fps=30))       # MmsimError now, not after the run
+    Runner(scenario, recorder=VideoRecorder(VideoSettings("u_turn.mp4"))).run()
+
+Nothing here is imported, and nothing is rendered, unless a video is asked for.
+"""
+
+from __future__ import annotations
+
+from mmsim.errors import MmsimError
+from mmsim.output.video.recorder import VideoRecorder, VideoSettings
+from mmsim.output.video.writers import FORMATS, GIF_MAX_FPS, missing_dependency, video_format
+
+MAX_SIDE_PX = 4096
+
+__all__ = ["VideoRecorder", "VideoSettings", "check_video"]
+
+
+def check_video(settings: VideoSettings) -> str:
+    """Everything a video needs, checked before a run: the format, the size, the frame rate, the packages and
+    an OpenGL backend that renders offscreen. Returns the backend; raises MmsimError with one line."""
+    from mmsim.output.video.gl import choose_backend
+
+    s, fmt = settings, video_format(settings.path)
+    if fmt not in FORMATS:
+        raise MmsimError(f"{s.path}: a video is {' or '.join(FORMATS)}, not {fmt or 'a name without an extension'}")
+    if not (16 <= s.width <= MAX_SIDE_PX and 16 <= s.height <= MAX_SIDE_PX):
+        raise MmsimError(f"the frame size {s.width}x{s.height} is outside 16..{MAX_SIDE_PX} px")
+    if fmt == ".mp4" and (s.width % 2 or s.height % 2):
+        raise MmsimError(f"an .mp4's frame size must be even, got {s.width}x{s.height}")
+    if fmt == ".gif" and s.fps > GIF_MAX_FPS:
+        raise MmsimError(f"a .gif plays at most {GIF_MAX_FPS} frames per second, got {s.fps}")
+    if not s.speed > 0:
+        raise MmsimError(f"the playback speed must be > 0, got {s.speed}")
+    missing = missing_dependency(s.path)
+    if missing:
+        raise MmsimError(f"writing {fmt} needs {missing}")
+    return choose_backend()

@@ -1,0 +1,125 @@
+"""Video files, written whole: .mp4 (H.264 through PyAV, whose wheels ship FFmpeg) or .gif (Pillow).
+
+A writer takes RGB frames of one size at a fixed frame rate and, on close(), renames its temporary file
+to the target; discard() drops it. `missing_dependency(path)` says what a format needs that is not installed.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+
+import numpy as np
+
+from mmsim.output.files import PendingFile
+
+FORMATS = (".mp4", ".gif")
+HINT = "pip install 'mmsim[video]'"
+MP4_CODEC = "libx264"
+MP4_OPTIONS = {"crf": "23", "preset": "veryfast"}  # H.264 quality (lower is better) and encoder speed
+GIF_MAX_FPS = 50  # GIF delays are whole hundredths of a second, and viewers slow down frames under 20 ms
+GIF_COLOURS = 255
+
+
+def video_format(path: str) -> str:
+    return os.path.splitext(path)[1].lower()
+
+
+def missing_dependency(path: str) -> str | None:
+    """What writing `path` needs that is not installed (with the pip command), or None."""
+    fmt = video_format(path)
+    needs = [("PIL", "Pillow")] + ([("av", "PyAV")] if fmt == ".mp4" else [])
+    missing = [name for module, name in needs if importlib.util.find_spec(module) is None]
+    if missing:
+        return f"{' and '.join(missing)} {'is' if len(missing) == 1 else 'are'} not installed: {HINT}"
+    if fmt == ".mp4":
+        import av
+
+        try:
+            av.codec.Codec(MP4_CODEC, "w")
+        except Exception:  # an FFmpeg build without H.264
+            return f"this PyAV's FFmpeg has no {MP4_CODEC} encoder: {HINT}"
+    return None
+
+
+class Mp4Writer:
+    """H.264 in an MP4 container, yuv420p (width and height must be even), constant frame rate fps [1/s]."""
+
+    def __init__(self, path: str, fps: int, width: int, height: int):
+        import av
+
+        self._av = av
+        self._pending = PendingFile(path)
+        self._container = av.open(self._pending.tmp, "w", format="mp4")
+        self._stream = self._container.add_stream(MP4_CODEC, rate=fps, options=dict(MP4_OPTIONS))
+        self._stream.width, self._stream.height, self._stream.pix_fmt = width, height, "yuv420p"
+        self.frames = 0
+
+    def write(self, rgb: np.ndarray) -> None:
+        frame = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24")
+        for packet in self._stream.encode(frame):
+            self._container.mux(packet)
+        self.frames += 1
+
+    def close(self) -> None:
+        try:
+            for packet in self._stream.encode(None):  # flush the encoder's delayed frames
+                self._container.mux(packet)
+            self._container.close()
+        except BaseException:
+            self.discard()
+            raise
+        self._pending.commit()
+
+    def discard(self) -> None:
+        try:
+            self._container.close()
+        except Exception:
+            pass
+        self._pending.discard()
+
+
+class GifWriter:
+    """An animated GIF that loops, with one palette for all frames (taken from the first) and no dithering, so
+    that unchanged parts of the picture stay the same from frame to frame and compress. The frames are kept
+    in memory (width x height bytes each) until close()."""
+
+    def __init__(self, path: str, fps: int, width: int, height: int):
+        from PIL import Image
+
+        self._Image, self.path, self.fps = Image, path, fps
+        self._frames: list = []
+        self._palette = None
+        self.frames = 0
+
+    def write(self, rgb) -> None:
+        """rgb: an (height, width, 3) uint8 array or a Pillow RGB image."""
+        Image = self._Image
+        image = rgb if isinstance(rgb, Image.Image) else Image.fromarray(np.ascontiguousarray(rgb))
+        if self._palette is None:
+            self._palette = image.quantize(GIF_COLOURS, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+        self._frames.append(image.quantize(palette=self._palette, dither=Image.Dither.NONE))
+        self.frames += 1
+
+    def durations_ms(self) -> list[int]:
+        """Per-frame delays in whole hundredths of a second whose running sum stays on k / fps."""
+        ends = [round(100 * (k + 1) / self.fps) for k in range(len(self._frames))]
+        return [10 * (b - a) for a, b in zip([0] + ends[:-1], ends)]
+
+    def close(self) -> None:
+        from mmsim.output.files import write_atomic
+
+        if not self._frames:
+            self.discard()
+            return
+        first, rest = self._frames[0], self._frames[1:]
+        write_atomic(self.path, lambda f: first.save(f, format="GIF", save_all=True, append_images=rest,
+                                                    duration=self.durations_ms(), loop=0, optimize=False))
+        self._frames = []
+
+    def discard(self) -> None:
+        self._frames = []
+
+
+def open_writer(path: str, fps: int, width: int, height: int):
+    return (Mp4Writer if video_format(path) == ".mp4" else GifWriter)(path, fps, width, height)
