@@ -50,6 +50,11 @@ def sweep(args: argparse.Namespace) -> int:
     from mmsim.sweep import aggregate, draw_trials, run_trials, window_names
 
     check_output(args.out, "--out")
+    check_output(args.plot, "--plot")
+    if args.plot:
+        from mmsim.output.sweep_plot import check_plotting
+
+        check_plotting("--plot")
     scenario = with_overrides(load_scenario(args.scenario), duration=args.duration)
     if scenario.sweep == Sweep():
         sys.stderr.write(f"mmsim: note: {args.scenario} declares no [sweep] ranges; the trials differ only "
@@ -82,9 +87,9 @@ def sweep(args: argparse.Namespace) -> int:
     failing = sorted((r for r in rows if r["verdict"]["status"] != "ok"), key=_rank)
     for row in failing[:REASONS_SHOWN]:
         print(f"  trial {row['index']}: {row['verdict']['status']}: {row['verdict']['reason']}")
-    if args.out:
+    if args.out or args.plot:
         sw = scenario.sweep
-        write_json_atomic(args.out, {
+        payload = {  # what --out writes and --plot draws
             "scenario": scenario.name, "source": scenario.source, "controller": args.controller,
             "ik": args.ik, "seed": args.seed, "n_trials": len(rows), "duration_s": scenario.duration,
             "ray": args.ray is not None, "wall_time_s": wall, "exit_status": verdict.exit_status,
@@ -92,7 +97,13 @@ def sweep(args: argparse.Namespace) -> int:
                       "disturbance_shift_s": sw.disturbance_shift,
                       "disturbance_duration_scale": list(sw.disturbance_duration_scale),
                       "disturbance_magnitude_scale": list(sw.disturbance_magnitude_scale)},
-            "windows": window_names(scenario), "aggregate": totals, "trials": rows})
+            "windows": window_names(scenario), "aggregate": totals, "trials": rows}
+        if args.out:
+            write_json_atomic(args.out, payload)
+        if args.plot:
+            from mmsim.output.sweep_plot import plot_sweep
+
+            plot_sweep(payload, args.plot)
     if failing:
         say_why(verdict, who=f"{len(failing)} of {len(rows)} trials failed; worst: ")
     return verdict.exit_status
