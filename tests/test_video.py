@@ -3,6 +3,7 @@ before the run (exit 2, one line, nothing written), and nothing is rendered unle
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import subprocess
 import sys
@@ -31,6 +32,7 @@ def _renders() -> bool:
 
 
 needs_gl = pytest.mark.skipif(not _renders(), reason="no OpenGL backend renders offscreen here")
+needs_pillow = pytest.mark.skipif(importlib.util.find_spec("PIL") is None, reason="Pillow is not installed (extra `video`)")
 
 
 def _run(tmp_path, out: str, *flags: str) -> int:
@@ -44,6 +46,7 @@ def _path_pixels(rgb: np.ndarray) -> int:
 
 
 @needs_gl
+@needs_pillow
 def test_mp4_has_the_frames_and_the_size_asked_for(tmp_path):
     av = pytest.importorskip("av")
     assert _run(tmp_path, "u.mp4", "--video-fps", "10", "--video-size", "320x180") == 1  # 2 s: path not finished
@@ -59,6 +62,7 @@ def test_mp4_has_the_frames_and_the_size_asked_for(tmp_path):
 
 
 @needs_gl
+@needs_pillow
 def test_gif_frames_follow_the_simulated_time_and_the_speed(tmp_path):
     from PIL import Image
 
@@ -74,6 +78,7 @@ def test_gif_frames_follow_the_simulated_time_and_the_speed(tmp_path):
 
 
 @needs_gl
+@needs_pillow
 def test_video_beside_a_recording_and_after_a_failure(tmp_path):
     """A video and another recorder share the run; a run that fails keeps the frames recorded until then."""
 
@@ -125,6 +130,7 @@ class _no_exit:
         return False
 
 
+@needs_pillow
 def test_a_missing_package_or_no_opengl_is_exit_2_naming_the_fix(tmp_path, capsys, monkeypatch):
     from mmsim.output.video import writers
 

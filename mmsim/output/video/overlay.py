@@ -13,8 +13,7 @@ OK_RGB = (110, 220, 110)  # margin of at least WARN_MARGIN_M
 WARN_RGB = (255, 190, 60)
 BAD_RGB = (255, 80, 60)  # outside the workspace
 WARN_MARGIN_M = 0.02
-LEGEND = (("gripper path", (255, 209, 51)), ("base path (planned)", (64, 140, 255)),
-          ("gripper reference", (255, 64, 26)), ("base reference", (64, 140, 255)))
+COLOURS = (TEXT_RGB, OK_RGB, WARN_RGB, BAD_RGB)  # what a GIF's palette must hold
 
 
 def pillow():
@@ -26,9 +25,9 @@ def pillow():
 
 
 class Overlay:
-    """Draws the frame's text onto RGB images of one size (width, height) [px]."""
+    """Draws the frame's text onto RGB images of one size (width, height) [px]; legend: (name, RGB 0-255) pairs."""
 
-    def __init__(self, width: int, height: int, title: str, legend: tuple[str, ...]):
+    def __init__(self, width: int, height: int, title: str, legend: tuple[tuple[str, tuple], ...]):
         Image, ImageDraw, ImageFont = pillow()
         self._Image, self._Draw = Image, ImageDraw
         self.size_px = max(10, round(height / 22))
@@ -38,7 +37,7 @@ class Overlay:
         except (TypeError, OSError):
             self.font = self.small = ImageFont.load_default()
         self.title = title
-        self.legend = [(name, rgb) for name, rgb in LEGEND if name in legend]
+        self.legend = [(name, tuple(rgb)) for name, rgb in legend]
         self.pad = max(3, self.size_px // 3)
         self.line_h = round(1.3 * self.size_px)
 

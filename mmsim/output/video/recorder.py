@@ -19,7 +19,7 @@ import mujoco
 from mmsim.output.frames import Frame, RunContext
 from mmsim.output.video import scene as marks
 from mmsim.output.video.gl import OffscreenRenderer
-from mmsim.output.video.overlay import Overlay
+from mmsim.output.video.overlay import COLOURS, Overlay
 from mmsim.output.video.writers import open_writer
 from mmsim.scenario.types import WINDOW_KINDS
 
@@ -58,13 +58,18 @@ class VideoRecorder:
         self._gripper_ref = [fields[n] for n in GRIPPER_REF] if all(n in fields for n in GRIPPER_REF) else None
         self._base_ref = [fields[n] for n in BASE_REF] if all(n in fields for n in BASE_REF) else None
         self._trail = marks.Trail()
-        legend = ["gripper path"] + (["base path (planned)", "base reference"] if self._base_ref else []) + (
-            ["gripper reference"] if self._gripper_ref else [])
-        self._overlay = Overlay(s.width, s.height, f"{sc.name} [{context.controller}]", tuple(legend))
+        legend = [("gripper path", marks.PATH_RGBA)]
+        if self._gripper_ref:
+            legend.append(("gripper reference", marks.GRIPPER_REF_RGBA))
+        if self._base_ref:
+            legend += [("base path (planned)", marks.BASE_PATH_RGBA), ("base reference", marks.BASE_REF_RGBA)]
+        legend = tuple((name, tuple(round(255 * c) for c in rgba[:3])) for name, rgba in legend)
+        speed = "" if s.speed == 1 else f", played at {s.speed:g}x"
+        self._overlay = Overlay(s.width, s.height, f"{sc.name} [{context.controller}]{speed}", legend)
         self._dt = s.speed / s.fps  # simulated time between frames [s]
         self._next_t = 0.0
         self._min_margin = math.inf
-        self._writer = open_writer(s.path, s.fps, s.width, s.height)
+        self._writer = open_writer(s.path, s.fps, s.width, s.height, marks.COLOURS + COLOURS)
 
     def frame(self, frame: Frame) -> None:
         tm = frame.telemetry

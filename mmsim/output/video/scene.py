@@ -23,6 +23,9 @@ PATH_RGBA = (1.0, 0.82, 0.2, 1.0)  # the desired gripper path
 BASE_PATH_RGBA = (0.25, 0.55, 1.0, 0.95)  # the base path as the planner built it (the base reference's trail)
 GRIPPER_REF_RGBA = (1.0, 0.25, 0.1, 1.0)
 BASE_REF_RGBA = (0.25, 0.55, 1.0, 1.0)
+# in 0-255, for a GIF's palette: the marks and a darker shade of each (lit from the side)
+COLOURS = tuple(tuple(round(255 * f * c) for c in rgba[:3]) for rgba in (PATH_RGBA, BASE_PATH_RGBA, GRIPPER_REF_RGBA)
+                for f in (1.0, 0.7))
 PATH_WIDTH_PX = 3  # paths are lines (a tube of capsules costs ten times more to render in software)
 BASE_PATH_WIDTH_PX = 4
 FLOOR_CHECK_M = 0.5  # the floor's checks in a video: metres can be counted, and far away they do not shimmer

@@ -80,24 +80,33 @@ class Mp4Writer:
 
 
 class GifWriter:
-    """An animated GIF that loops, with one palette for all frames (taken from the first) and no dithering, so
-    that unchanged parts of the picture stay the same from frame to frame and compress. The frames are kept
-    in memory (width x height bytes each) until close()."""
+    """An animated GIF that loops, with one palette for all frames and no dithering, so that unchanged parts
+    of the picture stay the same from frame to frame and compress. The palette is the first frame's colours
+    plus `reserved` ones (RGB 0-255: what appears later, such as a trail's colour). The frames are kept in
+    memory (width x height bytes each) until close()."""
 
-    def __init__(self, path: str, fps: int, width: int, height: int):
+    def __init__(self, path: str, fps: int, width: int, height: int, reserved: tuple = ()):
         from PIL import Image
 
         self._Image, self.path, self.fps = Image, path, fps
+        self.reserved = tuple(tuple(int(c) for c in rgb) for rgb in reserved)[:GIF_COLOURS // 4]
         self._frames: list = []
         self._palette = None
         self.frames = 0
+
+    def _make_palette(self, first) -> None:
+        Image = self._Image
+        n = GIF_COLOURS - len(self.reserved)
+        own = first.quantize(n, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).getpalette()[:3 * n]
+        self._palette = Image.new("P", (1, 1))
+        self._palette.putpalette(own + [c for rgb in self.reserved for c in rgb])
 
     def write(self, rgb) -> None:
         """rgb: an (height, width, 3) uint8 array or a Pillow RGB image."""
         Image = self._Image
         image = rgb if isinstance(rgb, Image.Image) else Image.fromarray(np.ascontiguousarray(rgb))
         if self._palette is None:
-            self._palette = image.quantize(GIF_COLOURS, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+            self._make_palette(image)
         self._frames.append(image.quantize(palette=self._palette, dither=Image.Dither.NONE))
         self.frames += 1
 
@@ -121,5 +130,8 @@ class GifWriter:
         self._frames = []
 
 
-def open_writer(path: str, fps: int, width: int, height: int):
-    return (Mp4Writer if video_format(path) == ".mp4" else GifWriter)(path, fps, width, height)
+def open_writer(path: str, fps: int, width: int, height: int, colours: tuple = ()):
+    """The writer for path's format; colours (RGB 0-255) that will appear, for a GIF's palette."""
+    if video_format(path) == ".mp4":
+        return Mp4Writer(path, fps, width, height)
+    return GifWriter(path, fps, width, height, colours)
