@@ -110,6 +110,7 @@ def test_video_beside_a_recording_and_after_a_failure(tmp_path):
     (["--video", "{tmp}/missing/u.mp4"], "does not exist"),
     (["--video-fps", "10"], "needs --video"),
     (["--video", "{tmp}/u.mp4", "--video-size", "big"], "not WIDTHxHEIGHT"),
+    (["--video", "{tmp}/u.gif", "--video-size", "1920x1080"], "or write .mp4"),  # 70 s x 30 fps: 4.4 GB
 ])
 def test_bad_video_input_exits_2_with_one_line_before_the_run(tmp_path, capsys, monkeypatch, flags, words):
     monkeypatch.setattr(Runner, "run", lambda self, *a: pytest.fail("the run started"))

@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     for path, flag in ((args.rrd, "--rrd"), (args.summary, "--summary"), (args.plot, "--plot")):
         check_output(path, flag)
     scenario = with_overrides(load_scenario(args.scenario), duration=args.duration, seed=args.seed)
-    video = video_recorder(args)
+    video = video_recorder(args, scenario.duration)
     recorder = None
     if args.rrd or args.spawn or args.connect is not None:
         from mmsim.errors import MmsimError, UsageError

@@ -37,9 +37,10 @@ def add_video_options(run: argparse.ArgumentParser) -> None:
                    help="simulated seconds per second of video (default 1: real time; 4 plays four times as fast)")
 
 
-def video_recorder(args: argparse.Namespace):
+def video_recorder(args: argparse.Namespace, duration_s: float):
     """The VideoRecorder that args ask for, or None; UsageError (exit 2) for anything that would fail, before
-    the run: a bad file name or folder, a size or rate the format cannot take, a missing package, no OpenGL."""
+    the run (of duration_s simulated seconds at most): a bad file name or folder, a size or rate the format
+    cannot take, a missing package, no OpenGL."""
     if args.video is None:
         given = [flag for attr, flag in _OPTIONS if getattr(args, attr) is not None]
         if given:
@@ -52,7 +53,7 @@ def video_recorder(args: argparse.Namespace):
     width, height = args.video_size or DEFAULT_SIZE
     settings = VideoSettings(args.video, args.video_fps or DEFAULT_FPS, width, height, args.video_speed or 1.0)
     try:
-        backend = check_video(settings)
+        backend = check_video(settings, duration_s)
     except MmsimError as err:
         raise UsageError(f"--video {args.video}: {err}") from None
     return VideoRecorder(settings, backend)

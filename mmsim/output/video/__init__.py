@@ -14,13 +14,15 @@ from mmsim.output.video.recorder import VideoRecorder, VideoSettings
 from mmsim.output.video.writers import FORMATS, GIF_MAX_FPS, missing_dependency, video_format
 
 MAX_SIDE_PX = 4096
+GIF_MAX_BYTES = 2e9  # a GIF's frames wait in memory (a byte a pixel) until the file is written
 
 __all__ = ["VideoRecorder", "VideoSettings", "check_video"]
 
 
-def check_video(settings: VideoSettings) -> str:
-    """Everything a video needs, checked before a run: the format, the size, the frame rate, the packages and
-    an OpenGL backend that renders offscreen. Returns the backend; raises MmsimError with one line."""
+def check_video(settings: VideoSettings, duration_s: float | None = None) -> str:
+    """Everything a video needs, checked before a run: the format, the size, the frame rate, the memory a
+    .gif of a run of duration_s simulated seconds would hold, the packages and an OpenGL backend that renders
+    offscreen. Returns the backend; raises MmsimError with one line."""
     from mmsim.output.video.gl import choose_backend
 
     s, fmt = settings, video_format(settings.path)
@@ -34,6 +36,12 @@ def check_video(settings: VideoSettings) -> str:
         raise MmsimError(f"a .gif plays at most {GIF_MAX_FPS} frames per second, got {s.fps}")
     if not s.speed > 0:
         raise MmsimError(f"the playback speed must be > 0, got {s.speed}")
+    if fmt == ".gif" and duration_s is not None:
+        frames = duration_s * s.fps / s.speed
+        if frames * s.width * s.height > GIF_MAX_BYTES:
+            raise MmsimError(f"a .gif of this run would keep {frames:.0f} frames of {s.width}x{s.height} in memory "
+                             f"({frames * s.width * s.height / 1e9:.1f} GB): lower the rate or the size, raise the "
+                             "speed, or write .mp4")
     missing = missing_dependency(s.path)
     if missing:
         raise MmsimError(f"writing {fmt} needs {missing}")
