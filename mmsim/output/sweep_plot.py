@@ -23,7 +23,8 @@ BINS = 30
 MIN_SPAN_MM, MIN_SPAN_RHO_M = 10.0, 0.02  # the histograms' smallest ranges
 OK_COLOUR, FAIL_COLOUR, NA_COLOUR = "tab:blue", "tab:red", "0.5"
 REASONS_SHOWN = 8
-REASON_CHARS = 100
+REASON_CHARS = 98  # two columns of reasons fit the figure's width
+LOG_SCALE_RATIO = 20  # a histogram whose tallest bar is this many times its lowest gets a log scale
 
 
 def _matplotlib():
@@ -128,7 +129,7 @@ def sweep_figure(payload: dict):
                  f"{agg.get('violating_trials', 0)} violating, {agg.get('completed_trials', 0)} completed, "
                  f"{n_fail} failing; min margin {np.nanmin(margin) if np.isfinite(margin).any() else math.nan:.1f} mm, "
                  f"worst ρ_A {worst_rho:.3f} m")
-    grid = fig.add_gridspec(2, 3, height_ratios=(1.0, 0.3))
+    grid = fig.add_gridspec(2, 3, height_ratios=(1.0, 0.34))
     a1, a2, a3 = (fig.add_subplot(grid[0, i]) for i in range(3))
 
     for ax, values, label, span in ((a1, margin, "minimum workspace margin [mm]", MIN_SPAN_MM),
@@ -139,6 +140,9 @@ def sweep_figure(payload: dict):
             ax.hist([values[finite & ~fails], values[finite & fails]], bins=edges, stacked=True,
                     color=[OK_COLOUR, FAIL_COLOUR], label=["ok", "failing"])
             ax.set_xlim(edges[0] - 0.02 * np.ptp(edges), edges[-1] + 0.02 * np.ptp(edges))
+            counts = np.histogram(values[finite], bins=edges)[0]
+            if counts.max() > LOG_SCALE_RATIO * counts[counts > 0].min():
+                ax.set_yscale("log")  # a tall peak: single trials in the tails stay visible
         ax.set(xlabel=label, ylabel="trials")
         ax.grid(alpha=0.3)
     a1.set_title("minimum workspace margin of each trial")
@@ -172,13 +176,16 @@ def sweep_figure(payload: dict):
     lines = [short_reason(r) for r in failing[:REASONS_SHOWN]]
     if len(failing) > REASONS_SHOWN:
         lines.append(f"… and {len(failing) - REASONS_SHOWN} more (mmsim sweep --out lists every trial)")
-    reasons = "failing trials, worst first:  " + "   ".join(lines[:2]) + ("\n" + "\n".join(
-        "   ".join(lines[k:k + 2]) for k in range(2, len(lines), 2)) if len(lines) > 2 else "") if lines \
-        else "no failing trial"
-    text.text(0.0, 1.0, reasons, va="top", ha="left", fontsize=8, color=FAIL_COLOUR if lines else "0.3",
-              family="monospace", transform=text.transAxes)
-    text.text(0.0, 0.0, "\n".join(textwrap.wrap(ranges_caption(payload), 190)), va="bottom", ha="left",
-              fontsize=9, transform=text.transAxes)
+    if lines:
+        pairs = ["   ".join(f"{x:<{REASON_CHARS}}" for x in lines[k:k + 2]).rstrip() for k in range(0, len(lines), 2)]
+        reasons = "\n".join(["failing trials, worst first:"] + pairs)
+    else:
+        reasons = "no failing trial"
+    for t in (text.text(0.0, 1.0, reasons, va="top", ha="left", fontsize=7.5, color=FAIL_COLOUR if lines else "0.3",
+                        family="monospace", transform=text.transAxes),
+              text.text(0.0, 0.0, "\n".join(textwrap.wrap(ranges_caption(payload), 190)), va="bottom", ha="left",
+                        fontsize=9, transform=text.transAxes)):
+        t.set_in_layout(False)  # the panels above keep their size, however long the lines
     fig.failing_marked = [r["index"] for r in failing]  # for the caller and the tests
     return fig
 
