@@ -42,7 +42,9 @@ class Overlay:
         self.line_h = round(1.3 * self.size_px)
 
     def draw(self, rgb: np.ndarray, t: float, margin_m: float, min_margin_m: float, active: tuple[str, ...]):
-        """The image with the text on it, as a Pillow RGB image (rgb is not changed)."""
+        """The image with the text on it, as a Pillow RGB image (rgb is not changed). t [s]; margin_m: the
+        workspace margin now, min_margin_m: its minimum over the control ticks so far [m]; active: the names of
+        the disturbance windows in force."""
         image = self._Image.fromarray(rgb)
         layer = self._Image.new("RGBA", image.size, (0, 0, 0, 0))
         d = self._Draw.Draw(layer)

@@ -16,6 +16,7 @@ import math
 from typing import NamedTuple
 
 import mujoco
+
 from mmsim.output.frames import Frame, RunContext
 from mmsim.output.video import scene as marks
 from mmsim.output.video.gl import OffscreenRenderer
@@ -69,14 +70,19 @@ class VideoRecorder:
         self._dt = s.speed / s.fps  # simulated time between frames [s]
         self._next_t = 0.0
         self._min_margin = math.inf
-        self._writer = open_writer(s.path, s.fps, s.width, s.height, marks.COLOURS + COLOURS)
+        try:
+            self._writer = open_writer(s.path, s.fps, s.width, s.height, marks.COLOURS + COLOURS)
+        except BaseException:  # no context left behind
+            r.close()
+            self._renderer = None
+            raise
 
     def frame(self, frame: Frame) -> None:
         tm = frame.telemetry
         if self._base_ref is not None:
             bx, by = tm[self._base_ref[0]], tm[self._base_ref[1]]
             if math.isfinite(bx) and math.isfinite(by):
-                self._trail.add(bx, by, 0.01)
+                self._trail.add(bx, by, marks.FLOOR_LIFT_M)
         w = frame.wrist_from_shoulder
         distance = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
         margin = min(distance - self._P[0], self._P[1] - distance)
@@ -104,12 +110,12 @@ class VideoRecorder:
         if self._gripper_ref is not None:
             ref = [tm[i] for i in self._gripper_ref]
             if all(math.isfinite(v) for v in ref):
-                marks.add_sphere(sc, ref, 0.025, marks.GRIPPER_REF_RGBA)
+                marks.add_sphere(sc, ref, marks.GRIPPER_REF_RADIUS_M, marks.GRIPPER_REF_RGBA)
         if self._base_ref is not None:
             marks.add_polyline(sc, self._trail.points, marks.BASE_PATH_WIDTH_PX, marks.BASE_PATH_RGBA)
             bx, by = tm[self._base_ref[0]], tm[self._base_ref[1]]
             if math.isfinite(bx) and math.isfinite(by):
-                marks.add_disc(sc, bx, by, 0.06, marks.BASE_REF_RGBA)
+                marks.add_disc(sc, bx, by, marks.BASE_REF_RADIUS_M, marks.BASE_REF_RGBA)
         active = tuple(name for name, on in zip(WINDOW_KINDS, frame.windows) if on)
         return self._overlay.draw(r.render(), frame.t, margin, self._min_margin, active)
 

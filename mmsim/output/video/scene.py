@@ -26,6 +26,9 @@ BASE_REF_RGBA = (0.25, 0.55, 1.0, 1.0)
 # in 0-255, for a GIF's palette: the marks and a darker shade of each (lit from the side)
 COLOURS = tuple(tuple(round(255 * f * c) for c in rgba[:3]) for rgba in (PATH_RGBA, BASE_PATH_RGBA, GRIPPER_REF_RGBA)
                 for f in (1.0, 0.7))
+GRIPPER_REF_RADIUS_M = 0.025  # a sphere
+BASE_REF_RADIUS_M = 0.06  # a disc on the floor
+FLOOR_LIFT_M = 0.01  # what is drawn on the floor floats this high, clear of it
 PATH_WIDTH_PX = 3  # paths are lines (a tube of capsules costs ten times more to render in software)
 BASE_PATH_WIDTH_PX = 4
 FLOOR_CHECK_M = 0.5  # the floor's checks in a video: metres can be counted, and far away they do not shimmer
@@ -174,8 +177,8 @@ def add_disc(scene: mujoco.MjvScene, x: float, y: float, radius: float, rgba) ->
     if _room(scene, 1) < 1:
         return
     g = scene.geoms[scene.ngeom]
-    mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CYLINDER, np.array([radius, radius, 0.004]),
-                        np.array([x, y, 0.006]), np.eye(3).ravel(), np.asarray(rgba, dtype=np.float32))
+    mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CYLINDER, np.array([radius, radius, FLOOR_LIFT_M / 2]),
+                        np.array([x, y, FLOOR_LIFT_M / 2]), np.eye(3).ravel(), np.asarray(rgba, dtype=np.float32))
     scene.ngeom += 1
 
 
