@@ -93,3 +93,19 @@ def test_bad_plot_output_exits_2_before_the_trials(tmp_path, capsys, monkeypatch
     assert main(["sweep", BASE_STUCK, "--trials", "2", "--plot", str(tmp_path / "no" / "s.png")]) == 2
     err = capsys.readouterr().err
     assert "--plot" in err and "does not exist" in err and err.count("\n") == 1
+
+
+def test_missing_matplotlib_exits_2_before_the_trials(tmp_path, capsys, monkeypatch):
+    import mmsim.output.sweep_plot as sp
+    import mmsim.sweep
+    from mmsim.errors import MmsimError
+
+    def no_matplotlib():
+        raise MmsimError("the sweep plot needs matplotlib: pip install 'mmsim[plot]'")
+
+    monkeypatch.setattr(sp, "_matplotlib", no_matplotlib)
+    monkeypatch.setattr(mmsim.sweep, "run_trials", lambda *a, **k: pytest.fail("the trials ran"))
+    assert main(["sweep", BASE_STUCK, "--trials", "2", "--plot", str(tmp_path / "s.png")]) == 2
+    err = capsys.readouterr().err
+    assert f"--plot {tmp_path / 's.png'}: the sweep plot needs matplotlib" in err and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []

@@ -54,7 +54,7 @@ def sweep(args: argparse.Namespace) -> int:
     if args.plot:
         from mmsim.output.sweep_plot import check_plotting
 
-        check_plotting("--plot")
+        check_plotting(f"--plot {args.plot}")
     scenario = with_overrides(load_scenario(args.scenario), duration=args.duration)
     if scenario.sweep == Sweep():
         sys.stderr.write(f"mmsim: note: {args.scenario} declares no [sweep] ranges; the trials differ only "

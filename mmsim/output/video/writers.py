@@ -26,19 +26,19 @@ def video_format(path: str) -> str:
 
 
 def missing_dependency(path: str) -> str | None:
-    """What writing `path` needs that is not installed (with the pip command), or None."""
+    """What writing `path` needs that is not installed, with the pip command ("writing .mp4 needs ..."), or None."""
     fmt = video_format(path)
-    needs = [("PIL", "Pillow")] + ([("av", "PyAV")] if fmt == ".mp4" else [])
-    missing = [name for module, name in needs if importlib.util.find_spec(module) is None]
+    needs = [("av", "PyAV")] if fmt == ".mp4" else []
+    missing = [name for module, name in needs + [("PIL", "Pillow")] if importlib.util.find_spec(module) is None]
     if missing:
-        return f"{' and '.join(missing)} {'is' if len(missing) == 1 else 'are'} not installed: {HINT}"
+        return f"{' and '.join(missing)}, which {'is' if len(missing) == 1 else 'are'} not installed: {HINT}"
     if fmt == ".mp4":
         import av
 
         try:
             av.codec.Codec(MP4_CODEC, "w")
         except Exception:  # an FFmpeg build without H.264
-            return f"this PyAV's FFmpeg has no {MP4_CODEC} encoder: {HINT}"
+            return f"an FFmpeg with the {MP4_CODEC} encoder, which this PyAV lacks: {HINT}"
     return None
 
 
