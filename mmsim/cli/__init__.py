@@ -23,6 +23,7 @@ CONTROLLER_HELP = ("guarded (default): the paper's controller with the workspace
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from mmsim.cli.video_options import add_video_options
     from mmsim.control.registry import IK_NAMES
 
     parser = Parser(
@@ -51,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true",
                      help="no progress bar and no closing summary (a failed run still says why)")
     controller_options(run)
+    add_video_options(run)
 
     check = sub.add_parser("check", help="run scenarios and fail if any violates the workspace",
                            description="Run the scenarios named, or else every one in the checkout's scenarios/ "
@@ -69,6 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="worker processes (default: the number of CPUs)")
     sweep.add_argument("--seed", type=nonneg_int, default=0, metavar="S", help="seed of the trial draws (default 0)")
     sweep.add_argument("--out", metavar="TRIALS.json", help="per-trial table as JSON (default: print only)")
+    sweep.add_argument("--plot", metavar="OUT.png", help="draw the distribution of the trials' minimum margin and "
+                       "worst rho_A, failing trials marked with their reason (needs matplotlib)")
     sweep.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
                        help="run the trials on a Ray cluster (extra `cluster`); a local Ray runtime without ADDRESS")
     controller_options(sweep)

@@ -6,6 +6,7 @@ import argparse
 
 from mmsim.cli.common import check_output, say_why, sigterm_as_interrupt
 from mmsim.cli.recording_options import check_plot, make_cli_recorder, serve_until_interrupted
+from mmsim.cli.video_options import video_recorder
 from mmsim.terminal import ProgressLine, bar_of
 
 
@@ -39,7 +40,13 @@ def run(args: argparse.Namespace) -> int:
         check_output(path, flag)
     check_plot(args.plot)
     scenario = with_overrides(load_scenario(args.scenario), duration=args.duration, seed=args.seed)
-    recorder = make_cli_recorder(args)  # every viewer checked, before the run
+    video = video_recorder(args, scenario.duration)  # extension, size, packages and OpenGL checked
+    rerun_recorder = make_cli_recorder(args)  # every viewer checked, before the run
+    recorder = rerun_recorder
+    if video is not None:
+        from mmsim.output.frames import Recorders
+
+        recorder = video if recorder is None else Recorders(recorder, video)
     bar = None if args.quiet else ProgressLine(
         lambda t, total: f"{bar_of(t / total if total > 0 else 1.0)} {t:6.1f} / {total:.1f} s")
     sigterm_as_interrupt()
@@ -60,7 +67,9 @@ def run(args: argparse.Namespace) -> int:
         print(human_summary(summary, scenario.name))
         if args.rrd:
             print(f"  recording: {args.rrd}")
+        if video is not None:
+            print(f"  video: {args.video}, {video.frames} frames")
     say_why(result.verdict)
-    if recorder is not None and recorder.serving_url and not result.interrupted:
-        serve_until_interrupted(recorder)
+    if rerun_recorder is not None and rerun_recorder.serving_url and not result.interrupted:
+        serve_until_interrupted(rerun_recorder)
     return result.verdict.exit_status

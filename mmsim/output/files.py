@@ -25,17 +25,32 @@ def _create_beside(path: str) -> tuple[int, str]:
             continue
 
 
+class PendingFile:
+    """A temporary file beside `path` (same extension), for an output written over a long time (a video):
+    commit() renames it to `path` (created 0666, so the umask decides its permissions), discard() removes it."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = os.fspath(path)
+        fd, self.tmp = _create_beside(self.path)
+        os.close(fd)
+
+    def commit(self) -> None:
+        os.replace(self.tmp, self.path)
+
+    def discard(self) -> None:
+        if os.path.exists(self.tmp):
+            os.unlink(self.tmp)
+
+
 def write_atomic(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> None:
     """Call write(file) on a temporary file in path's folder, then rename it to path."""
-    path = os.fspath(path)
-    fd, tmp = _create_beside(path)
+    pending = PendingFile(path)
     try:
-        with os.fdopen(fd, "wb") as f:
+        with open(pending.tmp, "wb") as f:
             write(f)
-        os.replace(tmp, path)
+        pending.commit()
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        pending.discard()
         raise
 
 
