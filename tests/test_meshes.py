@@ -150,7 +150,7 @@ def test_primitives_without_rtb_data(monkeypatch):
     m = load_scene()
     assert not any(m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH for g in range(m.ngeom))
     assert m.geom("link2_arm_visual").id >= 0
-    with pytest.raises(ModelError, match=r"rtb-data.*mmsim\[meshes\]"):
+    with pytest.raises(ModelError, match=r"rtb-data.*mmsim-xr4000\[meshes\]"):
         load_scene(meshes=True)
 
 

@@ -47,7 +47,7 @@ def test_mmsim_version(capsys):
 
 def test_the_distribution_name_is_the_one_the_hints_use():
     assert PROJECT["name"] == mmsim.DISTRIBUTION != "mmsim"
-    assert f"{mmsim.DISTRIBUTION}[plot,cluster]" in PROJECT["optional-dependencies"]["test"]
+    assert f"{mmsim.DISTRIBUTION}[plot,cluster,video,meshes]" in PROJECT["optional-dependencies"]["test"]
     assert PROJECT["scripts"] == {"mmsim": "mmsim.cli:main"}
 
 
