@@ -24,7 +24,8 @@ from mmsim.errors import MmsimError
 from mmsim.paths import Line
 from mmsim.output.recording.blueprint import TIMELINE, TRAILS, panels_for
 from mmsim.output.recording.columns import Columns
-from mmsim.output.recording.recorder import PATH_SAMPLES, VISUAL_GROUP, RerunRecorder, make_recorder
+from mmsim.output.recording.recorder import RerunRecorder, make_recorder
+from mmsim.output.recording.scene import PATH_SAMPLES, VISUAL_GROUP
 from mmsim.output.recording.shapes import geom_archetype, geom_rgba, quat_wxyz_to_xyzw
 from mmsim.sim.runner import Runner
 from mmsim.scenario.types import WINDOW_KINDS, BaseHold, Obstacle, Scenario, Start

@@ -5,13 +5,14 @@ The path is sampled densely (`SAMPLE_SPACING_M` of 3-D length between samples, s
 the samples is within about spacing^2 / (8 r) of the curve, 0.13 mm on a 0.1 m fillet).
 
 - `ProgressTracker` follows the wrist along the samples: sample k + 1 counts as reached once the wrist is
-  within `on_path_m` of it and has passed it (its offset from the sample points along or beyond the
-  path's tangent there). Every tick it looks at the next few samples; while that finds nothing, every
-  `JOIN_EVERY` ticks it looks `JOIN_WINDOW_M` of path ahead, so a wrist that joins the path beyond its
-  start is followed from where it joined. A path that comes back near itself (a U-turn, the crossing of
-  a figure eight) is never skipped ahead on: those points are much farther along the path than the
-  window. It also notes when the wrist last made progress (a sample reached, or the wrist closer to the
-  next sample by `APPROACH_M` than it has been since the last one), which the runner's stall detector reads.
+  within `on_path_m` of it and has passed it (its offset from the sample points along or beyond the path's
+  tangent there). Every tick it looks at the next few samples; while that finds nothing and the wrist is not
+  near the next sample, every `JOIN_EVERY` ticks it looks `JOIN_WINDOW_M` of path ahead, so a wrist that
+  joins the path beyond its start is followed from where it joined. A path that comes back near itself (a
+  U-turn, the crossing of a figure eight) is never skipped ahead on: those points are much farther along the
+  path than the window. It also notes when the wrist last made progress (a sample reached, or the wrist
+  closer to the next sample by `APPROACH_M` than it has been since the last one), which the runner's stall
+  detector reads.
 - `distance_to_path` is the 3-D distance from each of many points to the nearest point of the path
   (vectorised, in chunks: the summary's path error).
 """
@@ -129,7 +130,7 @@ class ProgressTracker:
             j += 1
         if k == last:
             self._idle += 1
-            if self._idle % JOIN_EVERY == 0:
+            if self._idle % JOIN_EVERY == 0 and gap2 > self._r2:  # near the next sample: on track, no look
                 k = self._join(x, y, z)
         if k > last:
             self.reached = k

@@ -36,25 +36,21 @@ import rerun as rr
 from mmsim.errors import MmsimError
 from mmsim.model import workspace as wsp
 from mmsim.output.frames import Frame, RunContext
-from mmsim.output.recording.blueprint import (TIMELINE, TRAIL_RGB, TRAILS, blueprint, panels_for, scene_eye,
-                                              series_colors)
+from mmsim.output.recording.blueprint import TIMELINE, blueprint, panels_for, scene_eye
 from mmsim.output.recording.columns import Columns
-from mmsim.output.recording.shapes import circle, entity_name, geom_archetype, quat_wxyz_to_xyzw
+from mmsim.output.recording.scene import PATH_SAMPLES, log_static_scene
+from mmsim.output.recording.shapes import entity_name, quat_wxyz_to_xyzw
 from mmsim.output.recording.viewers import (DEFAULT_GRPC_PORT, Viewer, Watch, connect_viewer, serve_ports,
                                             spawn_viewer)
 from mmsim.scenario.types import WINDOW_KINDS
 
 VIEWER_FLUSH_TIMEOUT_S = 2.0  # end() waits at most this long for a viewer (gRPC) to take the data [s]
-VISUAL_GROUP = 2  # Menagerie convention: visual geoms in group 2, collision geoms in group 3
 # Batches: each has a fixed cost of a few ms (about 25 send_columns calls, a wait for the file; see
 # benchmarks/bench_recording.py), so frames are sent once SEND_PERIOD_S of wall time has passed since the last
 # batch (bounding the viewer's lag and what a killed process loses), or when the buffer of BATCH_FRAMES frames
 # (20 s of simulated time at 50 Hz) is full.
 BATCH_FRAMES = 1000
 SEND_PERIOD_S = 0.25
-PATH_SAMPLES = 500
-# The workspace's inner and outer bounds in the scene: greys, as the bounds in the plots; colours are for paths.
-BOUND_MIN_RGBA, BOUND_MAX_RGBA = (80, 80, 80, 160), (150, 150, 150, 160)
 _REFERENCES = ("x_Ad", "y_Ad", "z_Ad", "x_Bd", "y_Bd")
 
 
@@ -118,7 +114,7 @@ class RerunRecorder:
             rec.send_recording_name(sc.name)
             rec.send_property("mmsim", rr.AnyValues(scenario=sc.name, source=sc.source, controller=context.controller,
                                                     ik=context.ik, seed=context.seed))
-        self._log_static(context)
+        log_static_scene(self._tee, context, self._panels)
         B, nb = self.batch_frames, m.nbody - 1
         self._body_paths = [f"world/robot/{entity_name(m, mujoco.mjtObj.mjOBJ_BODY, b, 'body')}"
                             for b in range(1, m.nbody)]
@@ -206,51 +202,6 @@ class RerunRecorder:
                           f"the run goes on{keeps}")
 
     # ------------------------------------------------------------------------------------------
-    def _log_static(self, cx: RunContext) -> None:
-        m, sc, rec = cx.model, cx.scenario, self._tee
-        B = mujoco.mjtObj
-        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        for g in range(m.ngeom):
-            shape = geom_archetype(m, g) if m.geom_group[g] == VISUAL_GROUP else None
-            if shape is None:
-                continue
-            path = (f"world/robot/{entity_name(m, B.mjOBJ_BODY, m.geom_bodyid[g], 'body')}/"
-                    f"{entity_name(m, B.mjOBJ_GEOM, g, 'geom')}")
-            rec.log(path, shape, static=True)
-        # Workspace bounds and the arm's shell, centred on the shoulder site, in its body's frame.
-        s = cx.shoulder_site
-        shoulder = f"world/robot/{entity_name(m, B.mjOBJ_BODY, m.site_bodyid[s], 'body')}/shoulder"
-        rec.log(shoulder, rr.Transform3D(translation=m.site_pos[s]), static=True)
-        wire = rr.components.FillMode.MajorWireframe
-        rec.log(f"{shoulder}/workspace", rr.Ellipsoids3D(
-            radii=[sc.workspace.P_min, sc.workspace.P_max], colors=[BOUND_MIN_RGBA, BOUND_MAX_RGBA],
-            fill_mode=wire, labels=["P_min", "P_max"]), static=True)
-        rec.log(f"{shoulder}/shell", rr.Ellipsoids3D(
-            radii=[cx.shell.P_min, cx.shell.P_max], colors=[(200, 200, 200, 40)] * 2, fill_mode=wire), static=True)
-        # The projected annulus [R_min, R_max] on the floor around the base (the base only yaws).
-        z_floor = 0.002 - cx.base_height_m
-        rec.log(f"world/robot/{entity_name(m, B.mjOBJ_BODY, cx.base_body, 'body')}/annulus", rr.LineStrips3D(
-            [circle(sc.gains.R_min, z_floor), circle(sc.gains.R_max, z_floor)],
-            colors=[BOUND_MIN_RGBA, BOUND_MAX_RGBA], labels=["R_min", "R_max"]), static=True)
-        rec.log("world/path/desired", rr.LineStrips3D([sc.path.sample(PATH_SAMPLES)], colors=[(120, 120, 120)]),
-                static=True)
-        if sc.obstacles:
-            rec.log("world/obstacles", rr.Boxes3D(
-                centers=[ob.pos for ob in sc.obstacles], half_sizes=[ob.size for ob in sc.obstacles],
-                quaternions=quat_wxyz_to_xyzw(np.array([ob.quat_wxyz for ob in sc.obstacles])),
-                colors=[(190, 90, 50)], fill_mode=rr.components.FillMode.Solid,
-                labels=[ob.name for ob in sc.obstacles]), static=True)
-        for name, label in (("gripper", "r_Ad"), ("base", "r_Bd")):
-            rgba = TRAIL_RGB[f"{name}_reference"]
-            rec.log(f"world/reference/{name}", rr.Points3D([[0, 0, 0]], radii=0.025, colors=[rgba], labels=[label]),
-                    static=True)
-        for name in TRAILS:  # a reference's trail wider than its actual path's, so both show where they overlap
-            radius = 0.014 if name.endswith("_reference") else 0.006
-            rec.log(f"world/trails/{name}", rr.LineStrips3D.from_fields(colors=[TRAIL_RGB[name]], radii=[radius]),
-                    static=True)
-        for entity, series in self._panels.items():
-            rec.log(entity, rr.SeriesLines(names=list(series), colors=series_colors(series)), static=True)
-
     def _log_events(self, t_ns: int, flags: tuple[bool, ...]) -> None:
         self._tee.set_time(TIMELINE, duration=np.timedelta64(t_ns, "ns"))
         for kind, was, now in zip(WINDOW_KINDS, self._active, flags):
