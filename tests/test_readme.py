@@ -30,9 +30,27 @@ def test_readme_main_job_runs_a_shipped_scenario_to_an_rrd():
     assert (ROOT / scenario).is_file() and words[words.index("--rrd") + 1].endswith(".rrd")
 
 
+def _python_examples() -> list[str]:
+    return re.findall(r"^```python\n(.*?)^```", (ROOT / "README.md").read_text(), flags=re.S | re.M)
+
+
 def test_readme_python_example_runs_from_any_folder(tmp_path):
-    (example,) = re.findall(r"^```python\n(.*?)^```", (ROOT / "README.md").read_text(), flags=re.S | re.M)
+    example = _python_examples()[0]
     probe = example + "\nassert result.summary()['scenario'] == 'u_turn' and result.P_step.size > 0\n"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}  # this checkout's mmsim, run from an unrelated folder
     proc = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_readme_assert_holds_example_runs_and_can_fail(tmp_path):
+    """The first test of README's CI example passes as written; the same call fails, with the verdict's
+    reason, for a run that cannot finish (2 s of the U-turn)."""
+    example = _python_examples()[1]
+    probe = example + (
+        "\ntest_the_u_turn_holds()\n"
+        "try:\n    assert_holds('u_turn', duration=2.0)\nexcept AssertionError as e:\n    print(e)\n"
+        "else:\n    raise SystemExit('a 2 s U-turn held')\n")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "incomplete: the path was not finished" in proc.stdout
