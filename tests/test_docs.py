@@ -42,11 +42,12 @@ def test_every_relative_link_resolves():
 
 def test_nothing_shipped_cites_a_file_outside_the_repository():
     files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
-    pattern = re.compile(r"shared/paper|NOTES(\.md| section)|\.\./shared")
+    notes, paper = "NO" + "TES", "shared" + "/paper"  # in parts, so this file does not match its own pattern
+    pattern = re.compile(rf"{paper}|{notes}(\.md| section)|\.\./shared")
     offenders = []
     for name in files:
         path = ROOT / name
-        if path.suffix in (".py", ".md", ".toml", ".xml", ".txt", ".cfg", "") and path.is_file() and name != "tests/test_docs.py":
+        if path.suffix in (".py", ".md", ".toml", ".xml", ".txt", ".cfg", "") and path.is_file():
             for i, line in enumerate(path.read_text(errors="ignore").splitlines(), 1):
                 if pattern.search(line):
                     offenders.append(f"{name}:{i}")
