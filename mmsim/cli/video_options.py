@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from mmsim import DISTRIBUTION
 from mmsim.cli.common import check_output, positive_float, positive_int
 from mmsim.errors import UsageError
 
@@ -24,7 +25,7 @@ def frame_size(text: str) -> tuple[int, int]:
 
 
 def add_video_options(run: argparse.ArgumentParser) -> None:
-    g = run.add_argument_group("video (extra `video`: pip install 'mmsim-xr4000[video]')")
+    g = run.add_argument_group(f"video (extra `video`: pip install '{DISTRIBUTION}[video]')")
     g.add_argument("--video", metavar="OUT.mp4|OUT.gif",
                    help="render the run offscreen with MuJoCo to an .mp4 (H.264) or a looping .gif: a fixed camera on "
                    "the whole task, the gripper path, the base path as planned, both reference points, the time and "

@@ -23,6 +23,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from mmsim import DISTRIBUTION
 from mmsim.model.spec import ARM_BODIES
 
 VISUAL_GROUP = 2
@@ -30,7 +31,7 @@ PUMA_FOLDER = ("meshes", "UNIMATE", "puma560")
 # mesh file -> material of the model (the arm cream, the pedestal and the wrist dark, the gripper metal)
 MATERIALS = {"link0": "puma_dark", "link1": "puma_shell", "link2": "puma_shell", "link3": "puma_shell",
              "link4": "puma_shell", "link5": "puma_dark", "link6": "puma_tool"}
-HINT = "pip install 'mmsim-xr4000[meshes]'"
+HINT = f"pip install '{DISTRIBUTION}[meshes]'"
 
 
 @functools.lru_cache(maxsize=1)

@@ -14,6 +14,7 @@ import textwrap
 
 import numpy as np
 
+from mmsim import DISTRIBUTION
 from mmsim.errors import MmsimError
 from mmsim.output.files import write_atomic
 from mmsim.output.verdict import STATUSES
@@ -32,7 +33,7 @@ def _matplotlib():
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError as err:
-        raise MmsimError("the sweep plot needs matplotlib: pip install 'mmsim-xr4000[plot]'") from err
+        raise MmsimError(f"the sweep plot needs matplotlib: pip install '{DISTRIBUTION}[plot]'") from err
     return Figure, FigureCanvasAgg
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mmsim import DISTRIBUTION
 from mmsim.errors import MmsimError
 
 BOX_RGBA = (0, 0, 0, 150)
@@ -20,7 +21,7 @@ def pillow():
     try:
         from PIL import Image, ImageDraw, ImageFont
     except ImportError as err:
-        raise MmsimError("video text needs Pillow: pip install 'mmsim-xr4000[video]'") from err
+        raise MmsimError(f"video text needs Pillow: pip install '{DISTRIBUTION}[video]'") from err
     return Image, ImageDraw, ImageFont
 
 

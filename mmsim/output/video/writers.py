@@ -11,10 +11,11 @@ import os
 
 import numpy as np
 
+from mmsim import DISTRIBUTION
 from mmsim.output.files import PendingFile
 
 FORMATS = (".mp4", ".gif")
-HINT = "pip install 'mmsim-xr4000[video]'"
+HINT = f"pip install '{DISTRIBUTION}[video]'"
 MP4_CODEC = "libx264"
 MP4_OPTIONS = {"crf": "23", "preset": "veryfast"}  # H.264 quality (lower is better) and encoder speed
 GIF_MAX_FPS = 50  # GIF delays are whole hundredths of a second, and viewers slow down frames under 20 ms
