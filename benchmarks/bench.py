@@ -158,7 +158,7 @@ def bench_closed_loop(controller: str, repeats: int, duration: float, notes: lis
     is the median over rounds of (row / bare mj_step) within the round.
     """
     sc = scenario(duration)
-    model = Runner(sc, controller=controller).model  # the scene the runner builds, same timestep
+    model = Runner(sc, controller=controller).parts.model  # the scene the runner builds, same timestep
     configs = [("analytic", False), ("mink", False), ("analytic", True)]
     _, steps, first = closed_loop(controller, "analytic", duration)  # warm-up; its commands are replayed
     ctrl_ticks = first.ctrl

@@ -54,7 +54,7 @@ def outcome(force_n: float) -> tuple[int, float, float]:
 
         def frame(self, f):
             if PUSH_AT_S - 0.1 <= f.t <= PUSH_AT_S + PUSH_FOR_S + 0.2:
-                torques.append(abs(float(runner.data.actuator_force[runner.robot.actuator_id[5]])))
+                torques.append(abs(float(runner.parts.data.actuator_force[runner.parts.robot.actuator_id[5]])))
 
         def end(self):
             pass
@@ -87,7 +87,7 @@ def appearing_obstacle() -> Scenario:
                   duration=DURATION_S)
     probe = Runner(sc)
     probe.run(duration=PUSH_AT_S)
-    d, m = probe.data, probe.model
+    d, m = probe.parts.data, probe.parts.model
     wrist = d.xpos[m.body("link5").id]
     box = Obstacle("box", tuple(float(v) for v in wrist), (0.2, 0.2, 0.2), start=PUSH_AT_S, end=PUSH_AT_S + 2.0)
     return dataclasses.replace(sc, obstacles=(box,))

@@ -1,10 +1,22 @@
-"""The project's exceptions. Everything mmsim raises on purpose derives from MmsimError."""
+"""The project's exceptions and exit statuses. Everything mmsim raises on purpose derives from MmsimError, and
+each kind says which exit status the command line ends with (`exit_status`): the one mapping from error kind to
+exit status, used by the CLI for errors and by `mmsim.output.verdict` for how runs end."""
 
 from __future__ import annotations
 
+# The command line's exit statuses (README: "What a run says").
+EXIT_OK = 0  # the run held: the workspace at every physics step, the path completed
+EXIT_FAILED = 1  # the workspace was violated, or the run did not complete its path
+EXIT_BAD_INPUT = 2  # bad input before anything ran: a flag, a scenario file, a missing package, an output folder
+EXIT_FAULT = 3  # the run could not go on: the simulation diverged, a command was not finite, the controller failed
+EXIT_OUTPUT = 4  # the run ended, but an output could not be written (a full disk, a closed viewer's file ...)
+EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM, after the recording and the summary were finished
+
 
 class MmsimError(Exception):
-    """Base of mmsim's own errors."""
+    """Base of mmsim's own errors; on its own, bad input (exit status 2)."""
+
+    exit_status = EXIT_BAD_INPUT
 
 
 class ModelError(MmsimError):
@@ -30,15 +42,43 @@ class PathError(MmsimError, ValueError):
 
 
 class UsageError(MmsimError):
-    """A choice that does not exist or does not fit (a controller, an IK, an output); the CLI exits with 2."""
+    """A choice that does not exist or does not fit (a controller, an IK, an output, a missing optional
+    package); the CLI exits with 2."""
+
+
+class OutputError(MmsimError):
+    """An output could not be written while or after the run (the disk is full, the file went away); the
+    message names the output and why. The other outputs are still written; the CLI exits with 4."""
+
+    exit_status = EXIT_OUTPUT
+
+    def __init__(self, *messages: str):
+        self.messages = messages  # one sentence per output that failed
+        super().__init__("; ".join(messages))
+
+
+class RunError(MmsimError):
+    """Runs could not be carried out where they were sent (a Ray cluster lost a worker, ...); exit status 3."""
+
+    exit_status = EXIT_FAULT
 
 
 class SimulationFault(MmsimError):
-    """The physics diverged (NaN, instability warning). The CLI exits with 3."""
+    """How a run that could not go on ended: the physics diverged, or a command was not finite. The runner
+    records it (it ends the run with the verdict `fault`, exit status 3); it is not raised."""
+
+    exit_status = EXIT_FAULT
 
     def __init__(self, sim_time_s: float, message: str):
         self.sim_time_s = sim_time_s
         super().__init__(f"simulation fault at t = {sim_time_s:.3f} s: {message}")
+
+
+class NonFiniteCommand(MmsimError):
+    """A stage of a controller was handed, or produced, a command that is not finite (NaN, inf). Raised inside
+    a controller's step; the runner ends the run as a fault with the message (exit status 3)."""
+
+    exit_status = EXIT_FAULT
 
 
 class SingularJacobianError(MmsimError):

@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from mmsim import DISTRIBUTION
-from mmsim.errors import MmsimError, UsageError
+from mmsim.errors import RunError, UsageError
 from mmsim.output.verdict import Verdict, worst
 from mmsim.scenario.types import ActuatorWeakness, Disturbance, Obstacle, OdometryNoise, Push, Scenario
 
@@ -115,7 +115,7 @@ def apply_trial(scenario: Scenario, trial: Trial) -> Scenario:
     n_d = len(scenario.disturbances)
     n_w = n_d + len(scenario.obstacles)
     if (len(trial.window_shift), len(trial.window_scale), len(trial.magnitude_scale)) != (n_w, n_w, n_d):
-        raise ValueError(f"trial {trial.index} was drawn for another scenario: {len(trial.window_shift)} windows "
+        raise UsageError(f"trial {trial.index} was drawn for another scenario: {len(trial.window_shift)} windows "
                          f"and {len(trial.magnitude_scale)} disturbances, {scenario.name!r} has {n_w} and {n_d}")
     disturbances = []
     for i, d in enumerate(scenario.disturbances):
@@ -150,11 +150,12 @@ def run_trial(scenario: Scenario, trial: Trial, controller: str = "guarded", ik:
         summary = Runner(sc, controller=controller, ik=ik).run(duration).summary()
     except UsageError:
         raise
-    except MmsimError as err:  # the trial could not run (its perturbed scenario is not feasible, ...)
-        reason = f"{type(err).__name__}: {err}"
+    except Exception as err:  # the trial could not run (its perturbed scenario is not feasible, ...): its row
+        reason = f"{type(err).__name__}: {' '.join(str(err).split())}"
         return {**row, "verdict": Verdict("fault", reason, 0.0).as_dict(), "violations": 0, "min_margin_m": None,
                 "completed": False, "progress_fraction": 0.0, "max_rho_A_m": None, "max_rho_B_m": None,
-                "max_path_error_m": None, "sim_time_s": 0.0, "wall_time_s": time.perf_counter() - wall0}
+                "max_path_error_m": None, "sim_time_s": 0.0, "wall_time_s": time.perf_counter() - wall0,
+                "controller_error": None}
     if summary["interrupted"]:  # Ctrl-C in this process: stop the sweep, not only this trial
         raise KeyboardInterrupt
     ws, tr, pr = summary["workspace"], summary["tracking"], summary["progress"]
@@ -162,7 +163,8 @@ def run_trial(scenario: Scenario, trial: Trial, controller: str = "guarded", ik:
             "completed": pr["completed"], "progress_fraction": pr["fraction"],
             "max_rho_A_m": tr["max_rho_A_m"], "max_rho_B_m": tr["max_rho_B_m"],
             "max_path_error_m": tr["max_path_error_m"],
-            "sim_time_s": summary["sim_time_s"], "wall_time_s": summary["wall_time_s"]}
+            "sim_time_s": summary["sim_time_s"], "wall_time_s": summary["wall_time_s"],
+            "controller_error": summary["controller_error"]}
 
 
 def row_verdict(row: dict) -> Verdict:
@@ -188,16 +190,27 @@ def run_trials(scenario: Scenario, trials: Sequence[Trial], *, controller: str =
     workers = max(1, min(workers or os.cpu_count() or 1, len(trials) or 1))
     report = progress or (lambda done, total: None)
     job = (controller, ik, duration)
-    if ray_address is not None:
-        rows = _run_on_ray(scenario, trials, job, workers, ray_address, report)
-    elif workers == 1:
-        rows = []
-        for trial in trials:
-            rows.append(run_trial(scenario, trial, *job))
-            report(len(rows), len(trials))
-    else:
-        rows = _run_in_pool(scenario, trials, job, workers, report)
+    rows: list[dict] = []  # filled as trials finish, so an interrupt keeps them
+    try:
+        if ray_address is not None:
+            _run_on_ray(scenario, trials, job, workers, ray_address, report, rows)
+        elif workers == 1:
+            for trial in trials:
+                rows.append(run_trial(scenario, trial, *job))
+                report(len(rows), len(trials))
+        else:
+            _run_in_pool(scenario, trials, job, workers, report, rows)
+    except KeyboardInterrupt:
+        raise SweepInterrupted(sorted(rows, key=lambda r: r["index"])) from None
     return sorted(rows, key=lambda r: r["index"])
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM during a sweep; `rows` are the trials that had finished (ordered by index)."""
+
+    def __init__(self, rows: list[dict]):
+        super().__init__()
+        self.rows = rows
 
 
 def _pool_context() -> multiprocessing.context.BaseContext:
@@ -216,26 +229,29 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _run_in_pool(scenario, trials, job, workers, report) -> list[dict]:
-    rows = []
+def _run_in_pool(scenario, trials, job, workers, report, rows: list[dict]) -> None:
     with concurrent.futures.ProcessPoolExecutor(workers, mp_context=_pool_context(),
                                                 initializer=_ignore_sigint) as pool:
         futures = [pool.submit(run_trial, scenario, trial, *job) for trial in trials]
+        taken: set[int] = set()
         try:
             for future in concurrent.futures.as_completed(futures):
                 rows.append(future.result())
+                taken.add(id(future))
                 report(len(rows), len(trials))
         except BaseException:
-            pool.shutdown(wait=True, cancel_futures=True)
+            pool.shutdown(wait=True, cancel_futures=True)  # the trials running finish; their rows are kept
+            for future in futures:
+                if id(future) not in taken and future.done() and not future.cancelled() and future.exception() is None:
+                    rows.append(future.result())
             raise
-    return rows
 
 
-def _run_on_ray(scenario, trials, job, workers, address, report) -> list[dict]:
+def _run_on_ray(scenario, trials, job, workers, address, report, rows: list[dict]) -> None:
     try:
         import ray
     except ImportError:
-        raise MmsimError(f"--ray needs Ray, which is not installed: {RAY_HINT}") from None
+        raise UsageError(f"--ray needs Ray, which is not installed: {RAY_HINT}") from None
     started = not ray.is_initialized()
     if started:
         local = {"num_cpus": workers} if not address else {}
@@ -245,15 +261,13 @@ def _run_on_ray(scenario, trials, job, workers, address, report) -> list[dict]:
         remote = ray.remote(num_cpus=1)(run_trial)
         scenario_ref = ray.put(scenario)
         pending = [remote.remote(scenario_ref, trial, *job) for trial in trials]
-        rows = []
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             try:
                 rows.append(ray.get(done[0]))
             except ray.exceptions.RayError as err:
-                raise MmsimError(f"a trial failed on Ray: {_last_line(str(err))}") from err
+                raise RunError(f"a trial failed on Ray: {_last_line(str(err))}") from err
             report(len(rows), len(trials))
-        return rows
     finally:
         if started:
             ray.shutdown()

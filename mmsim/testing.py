@@ -34,6 +34,7 @@ def assert_holds(scenario: Scenario | str | os.PathLike, *, controller="guarded"
     workspace held and nothing faulted). max_path_error_m: also require the wrist within this 3-D distance
     of the path [m] from after_s [s] of simulated time on.
     """
+    __tracebackhide__ = True  # pytest reports the failure at the caller's line, with the reason only
     from mmsim.sim.runner import Runner
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)

@@ -102,10 +102,13 @@ def test_missing_file_and_bad_usage_exit_2(tmp_path, capsys):
 
 
 def test_simulation_fault_exits_3_with_the_time(tmp_path, capsys):
-    text = LINE.read_text() + "\n[[disturbances]]\ntype = 'push'\nstart = 1.0\nend = 1.5\nbody = 'link6'\nforce = [1e13, 0, 0]\n"
-    path = _write(tmp_path, text)
+    from test_verdicts import NAN_AFTER_1_S
+
+    module = tmp_path / "nan_after.py"
+    module.write_text(NAN_AFTER_1_S)
     out = tmp_path / "s.json"
-    assert main(["run", str(path), "--summary", str(out), "--quiet"]) == 3
+    assert main(["run", str(LINE), "--summary", str(out), "--quiet", "--duration", "3", "--controller",
+                 f"{module}:NaNAfter1s"]) == 3
     err = capsys.readouterr().err
     assert "simulation fault at t = 1.0" in err
     summary = json.loads(out.read_text())

@@ -294,8 +294,9 @@ def _regular_states(arm, rng, n, inside_shell=True):
 
 @pytest.mark.parametrize("kind", ["paper", "guarded"])
 def test_zero_error_gives_zero_command(arm, rng, kind):
-    """Arm at its reference, base at its reference, the references at rest (end of the path): all nine
-    commands are zero, and so are v_B and omega_B."""
+    """Arm at its reference, base at its reference, the gripper reference at rest (end of the path): all nine
+    commands are zero, and so are v_B and omega_B. The paper's base reference rests there too; the guarded
+    controller's keeps bringing the separation to R_d (the base then follows it to the end)."""
     for base, q in _regular_states(arm, rng, 100):
         wrist = kin.wrist_in_world(arm.geometry, base, q)
         path = Line((wrist[0] - 1.0, wrist[1] + 0.5, wrist[2] - 0.05), tuple(wrist))
@@ -308,7 +309,12 @@ def test_zero_error_gives_zero_command(arm, rng, kind):
         tm = telemetry(ctl, tick)
         assert abs(tick.command.v_B) <= ZERO_CMD_TOL and abs(tick.command.omega_B) <= ZERO_CMD_TOL
         assert tm["v_B"] == tick.command.v_B and tm["omega_B"] == tick.command.omega_B
-        assert tm["s_A_dot"] == 0.0 and tm["s_B_dot"] == 0.0
+        assert tm["s_A_dot"] == 0.0
+        if kind == "paper":
+            assert tm["s_B_dot"] == 0.0
+        else:  # toward the separation R_d: positive (closing in) beyond it, negative within
+            R_d = ctl.setup.scenario.guard.separation(ctl.setup.scenario.gains)
+            assert math.copysign(1.0, tm["s_B_dot"]) == math.copysign(1.0, tm["rho_r"] - R_d)
 
 
 def test_step_realises_the_arm_and_base_laws(arm, rng):

@@ -109,7 +109,7 @@ def _scenario(**kw) -> Scenario:
 def test_the_observation_is_a_frozen_copy_and_the_telemetry_is_what_the_controller_declares():
     runner = Runner(_scenario(start=Start(base_pose=(0.1, 0.2, 0.3))), controller=Recorder)
     result = runner.run()
-    seen = runner.controller.seen
+    seen = runner.parts.controller.seen
     first = seen[0]
     assert isinstance(first, Observation) and isinstance(first.arm_q, tuple) and isinstance(first.base_pose, tuple)
     with pytest.raises((AttributeError, TypeError)):

@@ -140,7 +140,7 @@ def test_workspace_holds_under_random_paths_and_faults(scenario):
     # The controller itself keeps the arm's joint speed limits: the runner never had to clip j1..j3.
     assert result.clipped["j1"] == result.clipped["j2"] == result.clipped["j3"] == 0
     for i, name in enumerate(("qd1", "qd2", "qd3")):
-        assert np.max(np.abs(result.telemetry[name])) <= runner.robot.ctrl_max[3 + i] + SPEED_TOL
+        assert np.max(np.abs(result.telemetry[name])) <= runner.parts.robot.ctrl_max[3 + i] + SPEED_TOL
 
 
 # --- the gripper reference waits for a held base ---------------------------------------------------
@@ -228,7 +228,7 @@ def test_filter_holds_the_wrist_on_the_shell_when_the_reference_is_out_of_reach(
     runner = Runner(sc, controller="guarded")
     r = runner.run()
     _assert_workspace_held(r)
-    b = runner.controller.bounds
+    b = runner.parts.controller.bounds
     if ends == OUT_OF_REACH["start_beyond_P_max"]:
         assert b.P_out - SETTLE_ON_SHELL_M <= np.max(r.P_step) <= b.P_out + SHELL_OVERSHOOT_M
     else:

@@ -226,8 +226,7 @@ def test_the_pure_constants_of_the_tests_are_the_models(robot):
     g, want = robot.geometry, PUMA.geometry
     for name in ("a2", "a3", "d3", "d4", "shoulder_height_m"):
         assert getattr(g, name) == pytest.approx(getattr(want, name), abs=1e-12), name
-    np.testing.assert_allclose(g.q_min, want.q_min, atol=1e-5)  # the file gives radians to 6 digits
-    np.testing.assert_allclose(g.q_max, want.q_max, atol=1e-5)
-    assert robot.limits._replace(servo_time_constant_s=PUMA.limits.servo_time_constant_s) == PUMA.limits
+    assert g.q_min == want.q_min and g.q_max == want.q_max  # the documented limits in degrees, to the last bit
+    assert robot.limits._replace(servo_time_constant_s=PUMA.limits.servo_time_constant_s, servos=None) == PUMA.limits
     # The servos' time constants: armature and link inertia over kv + damping, milliseconds.
     assert all(0.0005 < tau < 0.01 for tau in robot.limits.servo_time_constant_s)

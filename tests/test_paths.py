@@ -246,7 +246,7 @@ REJECTIONS = {
     "arc_center_3d": (lambda: Arc((0, 0, 0), 1.0, 0, 1, 1), r"center must have 2 coordinates"),
     "sine_length": (lambda: Sine((0, 0), 0, 0.0, 0.1, 1, 1), r"length must be > 0"),
     "sine_wavelength": (lambda: Sine((0, 0), 0, 1, 0.1, -1, 1), r"wavelength must be > 0"),
-    "sine_amplitude": (lambda: Sine((0, 0), 0, 1, -0.1, 1, 1), r"amplitude must be >= 0"),
+    "sine_amplitude": (lambda: Sine((0, 0), 0, 1, -0.1, 1, 1), r"amplitude must be in \[0, 100000\] m"),
     "sine_heading_nan": (lambda: Sine((0, 0), NAN, 1, 0.1, 1, 1), r"heading_rad must be finite"),
     "eight_half_width": (lambda: FigureEight((0, 0), 0.0, 1, 1), r"half_width must be > 0"),
     "eight_half_height": (lambda: FigureEight((0, 0), 1, -2, 1), r"half_height must be > 0"),

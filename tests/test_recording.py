@@ -110,7 +110,7 @@ def tick_of(result, t_ns: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------------------------------------
 def test_geometry_is_static_and_complete(recorded):
     runner, _, rec, _ = recorded
-    m = runner.model
+    m = runner.parts.model
     for g in range(m.ngeom):
         if m.geom_group[g] != VISUAL_GROUP:
             continue
@@ -121,7 +121,7 @@ def test_geometry_is_static_and_complete(recorded):
     np.testing.assert_allclose(crate["Boxes3D:half_sizes"][0], (0.2, 0.3, 0.3), atol=POSE_TOL)
     np.testing.assert_allclose(crate["Boxes3D:quaternions"][0], (0, 0, math.sin(0.25), math.cos(0.25)), atol=POSE_TOL)
     assert len(rec.static["/world/path/desired"]["LineStrips3D:strips"][0]) == PATH_SAMPLES
-    shoulder = f"/world/robot/{m.body(m.site_bodyid[runner.robot.site_shoulder]).name}/shoulder"
+    shoulder = f"/world/robot/{m.body(m.site_bodyid[runner.parts.robot.site_shoulder]).name}/shoulder"
     assert rec.static[f"{shoulder}/workspace"]["Ellipsoids3D:half_sizes"][1][0] == pytest.approx(
         runner.scenario.workspace.P_max, abs=POSE_TOL)
     assert "LineStrips3D:strips" in rec.static["/world/robot/base/annulus"]
@@ -143,7 +143,7 @@ def test_blueprint_has_the_scene_and_every_panel(recorded):
             kind = batch.column("ViewBlueprint:class_identifier").to_pylist()[-1][0]
             origin = batch.column("ViewBlueprint:space_origin").to_pylist()[-1][0]
             views.append((kind, origin.strip("/")))
-    panels = panels_for(recorded[0].controller.telemetry_fields)
+    panels = panels_for(recorded[0].parts.controller.telemetry_fields)
     assert "plots/guard" in panels and len(panels) == 11
     assert sorted(views) == sorted([("3D", "world"), ("TextLog", "events")] + [("TimeSeries", e) for e in panels])
 
@@ -151,15 +151,15 @@ def test_blueprint_has_the_scene_and_every_panel(recorded):
 def test_every_body_reference_trail_and_panel_is_logged_at_every_frame(recorded):
     runner, result, rec, _ = recorded
     frames = int(math.ceil(result.t.size * runner.scenario.rates.ctrl_dt / runner.scenario.rates.log_dt))
-    temporal = [f"/world/robot/{runner.model.body(b).name}" for b in range(1, runner.model.nbody)]
+    temporal = [f"/world/robot/{runner.parts.model.body(b).name}" for b in range(1, runner.parts.model.nbody)]
     temporal += ["/world/reference/gripper", "/world/reference/base"] + [f"/world/trails/{n}" for n in TRAILS]
-    temporal += [f"/{e}" for e in panels_for(runner.controller.telemetry_fields)]
+    temporal += [f"/{e}" for e in panels_for(runner.parts.controller.telemetry_fields)]
     for entity in temporal:
         t = rec.times_ns(entity)
         assert t.size == frames and np.unique(t).size == frames, entity
         tick_of(result, t)
-    for b in range(1, runner.model.nbody):
-        batch = rec.rows[f"/world/robot/{runner.model.body(b).name}"][0]
+    for b in range(1, runner.parts.model.nbody):
+        batch = rec.rows[f"/world/robot/{runner.parts.model.body(b).name}"][0]
         assert {"Transform3D:translation", "Transform3D:quaternion"} <= set(batch.schema.names)
 
 
@@ -169,7 +169,7 @@ def test_telemetry_series_equal_the_result(recorded, entity):
     runner, result, rec, _ = recorded
     t, values = rec.scalars(f"/{entity}")
     idx = tick_of(result, t)
-    for j, name in enumerate(panels_for(runner.controller.telemetry_fields)[entity]):
+    for j, name in enumerate(panels_for(runner.parts.controller.telemetry_fields)[entity]):
         np.testing.assert_allclose(values[:, j], result.telemetry[name][idx], rtol=VALUE_TOL, atol=1e-12, err_msg=name)
 
 
@@ -197,7 +197,7 @@ def test_disturbance_windows_are_events_and_flags(recorded):
     idx = tick_of(result, t)
     k = WINDOW_KINDS.index("base_hold")
     hold = flags[:, k]
-    want = np.array([runner.disturbances.active(result.t[i])[k] for i in idx])  # at the runner's float time
+    want = np.array([runner.parts.disturbances.active(result.t[i])[k] for i in idx])  # at the runner's float time
     assert np.array_equal(hold == 1.0, want) and 40 < want.sum() < 60
     edges = t[1:][np.diff(want.astype(int)) != 0]
     assert [row[0] for row in rec.column("/events/disturbances", "TextLog:text")] == ["base_hold starts", "base_hold ends"]
@@ -207,7 +207,7 @@ def test_disturbance_windows_are_events_and_flags(recorded):
 def test_first_frame_poses_are_the_start_state_in_xyzw(recorded):
     """At t = 0 MjData holds the start state exactly: the logged poses are its xpos and xquat (wxyz -> xyzw)."""
     runner, _, rec, _ = recorded
-    m, rb, sc = runner.model, runner.robot, runner.scenario
+    m, rb, sc = runner.parts.model, runner.parts.robot, runner.scenario
     d = mujoco.MjData(m)
     rb.reset(d, sc.start.base_pose)
     for b in range(1, m.nbody):
@@ -250,10 +250,9 @@ def test_interrupted_run_leaves_a_complete_file(tmp_path):
     assert np.array_equal(np.sort(rec.times_ns("/world/robot/base")), t)
 
 
-def test_failed_run_then_end_leaves_a_complete_file(tmp_path):
-    """An exception the runner does not catch: whoever catches it calls end() and has every frame."""
+def test_a_controller_that_raises_ends_the_run_with_a_complete_file(tmp_path):
+    """The controller's exception is the run's verdict; the recording is closed whole with every frame."""
     path = str(tmp_path / "failed.rrd")
-    rec = RerunRecorder(rrd=path)
     failed_at = []
 
     class Failing(PaperController):  # a controller with a bug that shows at 1.5 s
@@ -263,14 +262,35 @@ def test_failed_run_then_end_leaves_a_complete_file(tmp_path):
                 raise RuntimeError("controller bug")
             return super().step(observation)
 
-    runner = Runner(scenario(10.0), controller=Failing, recorder=rec)
+    runner = Runner(scenario(10.0), controller=Failing, recorder=RerunRecorder(rrd=path))
+    result = runner.run()
+    assert result.verdict.status == "controller_error" and "controller bug" in result.verdict.reason
+    rerun_verify(path)
+    t, _ = read(path).scalars("/plots/tracking")
+    log_dt = runner.scenario.rates.log_dt
+    assert failed_at[0] - log_dt - 1e-6 < t.max() / 1e9 < failed_at[0], "the last frame before the failure is there"
+
+
+def test_failed_run_then_end_leaves_a_complete_file(tmp_path):
+    """An exception the runner does not catch (here from the progress callback): whoever catches it calls
+    end() and has every frame."""
+    path = str(tmp_path / "failed.rrd")
+    rec = RerunRecorder(rrd=path)
+    failed_at = []
+
+    def progress(t, duration):  # a caller's callback with a bug that shows at 1.5 s
+        if t >= 1.5:
+            failed_at.append(t)
+            raise RuntimeError("callback bug")
+
+    runner = Runner(scenario(10.0), controller="paper", recorder=rec, progress=progress)
     with pytest.raises(RuntimeError):
         runner.run()
     rec.end()
     rec.end()  # idempotent
     t, _ = read(path).scalars("/plots/tracking")
     log_dt = runner.scenario.rates.log_dt
-    assert failed_at[0] - log_dt - 1e-6 < t.max() / 1e9 < failed_at[0], "the last frame before the failure is there"
+    assert failed_at[0] - 0.5 - 1e-6 < t.max() / 1e9 <= failed_at[0], "the last frames before the failure are there"
 
 
 KILLED_RUN = """
@@ -290,17 +310,14 @@ Runner(sc, controller="paper", recorder=RerunRecorder(rrd=sys.argv[1], batch_fra
 CRASHED_RUN = """
 import sys
 from mmsim.paths import Line
-from mmsim.control.paper import PaperController
 from mmsim.output.recording import RerunRecorder
 from mmsim.sim.runner import Runner
 from mmsim.scenario.types import Scenario
 sc = Scenario(name="crashed", source="", path=Line((0.55, -0.15, 0.95), (6.0, 1.0, 0.95)), duration=10.0)
-class Failing(PaperController):
-    def step(self, observation):
-        if observation.t >= 1.5:
-            raise RuntimeError("controller bug")
-        return super().step(observation)
-Runner(sc, controller=Failing, recorder=RerunRecorder(rrd=sys.argv[1])).run()
+def progress(t, duration):
+    if t >= 1.5:
+        raise RuntimeError("callback bug")
+Runner(sc, controller="paper", recorder=RerunRecorder(rrd=sys.argv[1]), progress=progress).run()
 """
 
 
@@ -310,10 +327,10 @@ def test_uncaught_failure_still_closes_the_file_at_exit(tmp_path):
     env = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
     proc = subprocess.run([sys.executable, "-c", textwrap.dedent(CRASHED_RUN), path], env=env, timeout=120,
                           capture_output=True, text=True)
-    assert proc.returncode == 1 and "controller bug" in proc.stderr
+    assert proc.returncode == 1 and "callback bug" in proc.stderr
     rerun_verify(path)
     t, _ = read(path).scalars("/plots/tracking")
-    assert 1.46 < t.max() / 1e9 <= 1.5 + 1e-9
+    assert 1.0 < t.max() / 1e9 <= 1.5 + 1e-9
 
 
 @pytest.mark.filterwarnings("ignore:RRD file has no footer")

@@ -11,11 +11,12 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from mmsim.control.guard import WorkspaceBounds
 from mmsim.control.safety_filter import EPS_M2, JOINT_STOP_RAD, WorkspaceSafetyFilter
+from mmsim.errors import ScenarioError
 from mmsim.model import kinematics as kin
 from mmsim.paths import Line, Polyline
 from mmsim.scenario.types import Gains, Guard, Scenario, Start, Workspace
@@ -199,7 +200,7 @@ def _saturating(draw) -> Scenario:
         0.1)
     base = (draw(st.floats(-0.8, 0.8)), draw(st.floats(-0.8, 0.8)), math.radians(draw(st.floats(-180, 180))))
     speed = draw(st.floats(0.1, 0.6))
-    gains = Gains(v_A0=speed, v_B0=speed, k_A=draw(st.floats(2.0, 60.0)), gamma=draw(st.floats(1.0, 6.0)))
+    gains = Gains(v_A0=speed, v_B0=speed, k_A=draw(st.floats(2.0, 60.0)), gamma=draw(st.floats(speed / 0.15, 6.0)))
     return Scenario(name="saturating", source="", path=path, duration=12.0, start=Start(base_pose=base), gains=gains)
 
 
@@ -207,7 +208,10 @@ def _saturating(draw) -> Scenario:
           suppress_health_check=[HealthCheck.too_slow])
 @given(scenario=_saturating(), ik=st.sampled_from(["analytic", "mink"]))
 def test_no_violation_when_the_commands_saturate_with_either_ik(scenario, ik):
-    runner = Runner(scenario, ik=ik)
+    try:
+        runner = Runner(scenario, ik=ik)
+    except ScenarioError:  # a draw the loader refuses (a base too slow for the band at these speeds)
+        assume(False)
     r = runner.run()
     assert r.violations == 0, (r.verdict, r.min_margin)
     assert r.verdict.status in ("ok", "incomplete"), r.verdict

@@ -95,19 +95,19 @@ def test_result_carries_the_figure_4_quantities(stem):
     sc, runner, r = _run(stem)
     n = r.t.size
     tm = r.telemetry
-    assert set(runner.controller.telemetry_fields) == set(tm)
+    assert set(runner.parts.controller.telemetry_fields) == set(tm)
     for name in ("rho_A", "rho_B", "rho_r", "R_min", "R_max"):
         assert tm[name].shape == (n,) and np.all(np.isfinite(tm[name])), name
     np.testing.assert_allclose(tm["R_min"], sc.gains.R_min, rtol=1e-7)  # telemetry is float32
     np.testing.assert_allclose(tm["R_max"], sc.gains.R_max, rtol=1e-7)
     assert (r.P_min, r.P_max) == (sc.workspace.P_min, sc.workspace.P_max)
-    shell = wsp.dextrous_shell(runner.robot.geometry)
+    shell = wsp.dextrous_shell(runner.parts.robot.geometry)
     assert r.shell_P_min < r.P_min < r.P_max < r.shell_P_max
     assert (r.shell_P_min, r.shell_P_max) == (shell.P_min, shell.P_max)
     # P_step[k * steps_per_tick] is the state at t[k]: the distance from the shoulder (above the base pose)
     # to the wrist the controller computed from the same (noise-free) measurement.
     k = sc.rates.steps_per_tick
-    shoulder = np.c_[r.base_pose[:, :2], np.full(n, runner.robot.geometry.shoulder_height_m)]
+    shoulder = np.c_[r.base_pose[:, :2], np.full(n, runner.parts.robot.geometry.shoulder_height_m)]
     wrist_fk = np.c_[tm["x_A"], tm["y_A"], tm["z_A"]]
     np.testing.assert_allclose(r.P_step[:n * k:k], np.linalg.norm(wrist_fk - shoulder, axis=1), atol=F32_POS_TOL_M)
     np.testing.assert_allclose(r.horizontal_step[:n * k:k], np.linalg.norm((wrist_fk - shoulder)[:, :2], axis=1),

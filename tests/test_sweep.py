@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from mmsim.cli import main
-from mmsim.errors import MmsimError
+from mmsim.errors import MmsimError, UsageError
 from mmsim.scenario.types import ActuatorWeakness, BaseHold, Obstacle, OdometryNoise, Push
 from mmsim.scenario.loader import load_scenario, parse_scenario
 from mmsim.cli.sweep_command import TABLE_ALL, WORST_SHOWN, format_table
@@ -192,7 +192,7 @@ def test_apply_a_drawn_trial_to_base_stuck(base_stuck):
 
 
 def test_a_trial_of_another_scenario_is_refused(everything, base_stuck):
-    with pytest.raises(ValueError, match="drawn for another scenario"):
+    with pytest.raises(UsageError, match="drawn for another scenario"):
         apply_trial(everything, draw_trials(base_stuck, 1, SEED)[0])
 
 

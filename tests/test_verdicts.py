@@ -48,7 +48,7 @@ def test_one_precedence_of_causes():
     assert decide(causes + [Verdict("interrupted", "Ctrl-C", 8.0)]).status == "interrupted"
     assert decide([]) == Verdict("ok", None, None) and decide([]).exit_status == 0
     assert worst([Verdict("ok", None, None), Verdict("incomplete", "x", 1.0), Verdict("fault", "y", 2.0)]).status == "fault"
-    assert [EXIT_STATUS[s] for s in STATUSES] == [130, 1, 3, 1, 0]
+    assert [EXIT_STATUS[s] for s in STATUSES] == [130, 1, 3, 3, 1, 0]
 
 
 def _write(tmp_path: Path, text: str, name: str = "case.toml") -> Path:
@@ -61,15 +61,32 @@ FAILING = {  # id: (scenario text, extra CLI args, exit status, the status, a fr
     "violated": (None, ["--controller", "paper", "--duration", "20"], 1, "violated", "above P_max"),
     "out_of_time": (None, ["--duration", "5"], 1, "incomplete", "not finished by the end of the run (t = 5.0 s"),
     "stalled_at_a_wall": (WALL, [], 1, "incomplete", "the base is blocked by contact with obstacle 'wall'"),
-    "fault": (LINE.read_text() + "\n[[disturbances]]\ntype = 'push'\nstart = 1.0\nend = 1.5\nbody = 'link6'\n"
-              "force = [1e13, 0, 0]\n", ["--duration", "3"], 3, "fault", "simulation fault at t = 1.0"),
+    "fault": (None, ["--duration", "3", "--controller", "NAN_AFTER_1_S"], 3, "fault", "simulation fault at t = 1.0"),
 }
+# A controller file that commands NaN from t = 1 s on: a fault (a file can no longer ask for a push that makes
+# the physics diverge: 10 kN at most).
+NAN_AFTER_1_S = """
+import math
+from mmsim.control.paper import PaperController
+from mmsim.control.api import Tick
+
+class NaNAfter1s(PaperController):
+    def step(self, observation):
+        tick = super().step(observation)
+        if observation.t >= 1.0 - 1e-9:
+            return Tick(tick.command._replace(omega_B=math.nan), tick.telemetry)
+        return tick
+"""
 
 
 @pytest.mark.parametrize("case", FAILING)
 def test_every_failure_says_why_on_its_last_line_also_when_quiet(tmp_path, capsys, case):
     text, args, code, status, fragment = FAILING[case]
     path = _write(tmp_path, text) if text else SCENARIOS / "base_stuck.toml" if case == "violated" else LINE
+    if "NAN_AFTER_1_S" in args:
+        module = tmp_path / "nan_after.py"
+        module.write_text(NAN_AFTER_1_S)
+        args = [f"{module}:NaNAfter1s" if a == "NAN_AFTER_1_S" else a for a in args]
     out = tmp_path / "s.json"
     assert main(["run", str(path), "--quiet", "--summary", str(out), *args]) == code
     last = capsys.readouterr().err.splitlines()[-1]

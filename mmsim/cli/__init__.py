@@ -1,9 +1,11 @@
 """The `mmsim` command line (also `python -m mmsim`): `run`, `check` and `sweep`.
 
-Exit status: 0 success; 1 the workspace was violated or the run failed its task (the reason is the last
-line printed); 2 bad input (usage, a scenario file, a controller that does not exist), with a one-line
-message; 3 a simulation fault, with the simulated time; 130 interrupted (Ctrl-C or SIGTERM: the recording
-and the summary are finished first).
+Exit status (`mmsim.errors`): 0 success; 1 the workspace was violated or the run failed its task (the reason
+is the last line printed); 2 bad input (usage, a scenario file, a controller that does not exist, a missing
+optional package), with a one-line message, before anything runs; 3 the run could not go on (a simulation
+fault, a command that is not finite, a controller that raised), with the simulated time; 4 an output could
+not be written (the other outputs are); 130 interrupted (Ctrl-C or SIGTERM: the recording and the summary are
+finished first).
 """
 
 from __future__ import annotations
@@ -12,8 +14,7 @@ import argparse
 import sys
 
 from mmsim import __version__
-from mmsim.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, Parser, nonneg_int, positive_float,
-                              positive_int)
+from mmsim.cli.common import MAX_TRIALS, Parser, Stdout, nonneg_int, positive_float, positive_int, trial_count
 from mmsim.cli.recording_options import add_recording_options
 
 CONTROLLER_HELP = ("guarded (default): the paper's controller with the workspace safety filter, the reference "
@@ -30,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="mmsim",
         description="Coordinated trajectory following for an XR4000 base with a Puma560 arm, on MuJoCo.",
         epilog="Exit status: 0 success, 1 workspace violated or task failed, 2 bad input, "
-        "3 simulation fault, 130 interrupted.",
+        "3 simulation fault or controller error, 4 an output could not be written, 130 interrupted.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
@@ -42,6 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "both (control with the analytic inverse, solve with mink every tick, report the difference)")
         p.add_argument("--duration", type=positive_float, metavar="S",
                        help="simulated seconds (default: the scenario's duration)")
+        p.add_argument("--debug", action="store_true",
+                       help="when the controller fails, also print its own traceback (the summary has it too)")
 
     run = sub.add_parser("run", help="run one scenario headless", description="Run one scenario headless.")
     run.add_argument("scenario", metavar="SCENARIO.toml",
@@ -66,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep = sub.add_parser("sweep", help="randomized trials of one scenario",
                            description="Randomized trials over the ranges the scenario's [sweep] table declares.")
     sweep.add_argument("scenario", metavar="SCENARIO.toml")
-    sweep.add_argument("--trials", type=positive_int, required=True, metavar="N", help="number of trials")
+    sweep.add_argument("--trials", type=trial_count, required=True, metavar="N",
+                       help=f"number of trials (at most {MAX_TRIALS:,})")
     sweep.add_argument("--workers", type=positive_int, metavar="K",
                        help="worker processes (default: the number of CPUs)")
     sweep.add_argument("--seed", type=nonneg_int, default=0, metavar="S", help="seed of the trial draws (default 0)")
@@ -80,20 +84,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mmsim.cli.check_command import check
-    from mmsim.cli.run_command import run
-    from mmsim.cli.sweep_command import sweep
-    from mmsim.errors import MmsimError, ScenarioError, UsageError
+    from mmsim.errors import EXIT_INTERRUPTED, MmsimError
 
     args = build_parser().parse_args(argv)
+    real, out = sys.stdout, Stdout(sys.stdout)
+    sys.stdout = out
     try:
-        return {"run": run, "check": check, "sweep": sweep}[args.command](args)
-    except (ScenarioError, UsageError) as err:
-        sys.stderr.write(f"mmsim: {err}\n")
-        return EXIT_BAD_INPUT
+        return out.ending_status(_dispatch(args))
     except KeyboardInterrupt:
         sys.stderr.write("mmsim: interrupted\n")
         return EXIT_INTERRUPTED
-    except MmsimError as err:
+    except MmsimError as err:  # each kind carries its exit status (mmsim.errors)
         sys.stderr.write(f"mmsim: {err}\n")
-        return EXIT_FAILED
+        return out.ending_status(err.exit_status)
+    finally:
+        sys.stdout = real
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    from mmsim.cli.recording_options import warn
+    from mmsim.cli.video_options import check_mujoco_gl
+
+    check_mujoco_gl(getattr(args, "video", None) is not None, warn)  # before anything imports mujoco
+    from mmsim.cli.check_command import check
+    from mmsim.cli.run_command import run
+    from mmsim.cli.sweep_command import sweep
+
+    return {"run": run, "check": check, "sweep": sweep}[args.command](args)

@@ -6,16 +6,9 @@ import argparse
 import os
 from pathlib import Path
 
-from mmsim.cli.common import EXIT_INTERRUPTED, say_why, sigterm_as_interrupt
+from mmsim.cli.common import say_why, sigterm_as_interrupt
+from mmsim.errors import EXIT_INTERRUPTED
 from mmsim.output.verdict import worst
-
-
-def shipped_scenarios() -> list[Path]:
-    """The files a bare `mmsim check` runs: the checkout's scenarios/ inside an mmsim checkout, else the
-    installed ones (`mmsim.scenario.shipped`)."""
-    from mmsim.scenario.shipped import scenario_dir, scenario_files
-
-    return scenario_files(scenario_dir())
 
 
 def _shown(folder: Path) -> str:
@@ -57,6 +50,9 @@ def check(args: argparse.Namespace) -> int:
               f"path {100 * pr['fraction']:5.1f} %  {summary['sim_time_s']:6.1f} s")
         if v.status != "ok":
             print(f"            {v.reason}")
+        failure = result.controller_failure
+        if args.debug and failure and failure["traceback"]:
+            print("            the controller's traceback (most recent call last):\n" + "".join(failure["traceback"]))
         if v.exit_status == EXIT_INTERRUPTED:
             break
     total = worst(verdicts)

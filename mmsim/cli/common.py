@@ -1,5 +1,6 @@
-"""What the commands share: one-line argparse errors, number types, output checks before running, the
-exit statuses, SIGTERM as an interrupt, and the one line that says why a run failed."""
+"""What the commands share: one-line argparse errors, number types, output checks before running, SIGTERM as
+an interrupt, a standard output that a closed or full pipe does not turn into a traceback, and the one line
+that says why a run failed. The exit statuses are `mmsim.errors`' (one mapping from error kind to status)."""
 
 from __future__ import annotations
 
@@ -9,12 +10,8 @@ import os
 import signal
 import sys
 
-from mmsim.errors import UsageError
-from mmsim.output.verdict import EXIT_STATUS, Verdict
-
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_FAULT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
-assert EXIT_STATUS == {"ok": EXIT_OK, "violated": EXIT_FAILED, "incomplete": EXIT_FAILED, "fault": EXIT_FAULT,
-                       "interrupted": EXIT_INTERRUPTED}
+from mmsim.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_OUTPUT, UsageError
+from mmsim.output.verdict import Verdict
 
 
 class Parser(argparse.ArgumentParser):
@@ -25,24 +22,31 @@ class Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_BAD_INPUT)
 
 
-def number(kind: type, minimum: float, inclusive: bool):
-    """An argparse type: a finite `kind` (int or float) above `minimum` (or equal, when inclusive)."""
+def number(kind: type, minimum: float, inclusive: bool, maximum: float | None = None, why: str = ""):
+    """An argparse type: a finite `kind` (int or float) above `minimum` (or equal, when inclusive) and, if
+    given, at most `maximum` (`why` says why, in the message)."""
     word = "a whole number" if kind is int else "a number"
     bound = f">= {minimum:g}" if inclusive else f"> {minimum:g}"
+    if maximum is not None:
+        bound += f" and <= {maximum:,}"
 
     def parse(text: str):
         try:
             x = kind(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"not {word}: {text!r}") from None
-        if not math.isfinite(x) or x < minimum or (x == minimum and not inclusive):
-            raise argparse.ArgumentTypeError(f"must be {bound}, got {text!r}")
+        if (not math.isfinite(x) or x < minimum or (x == minimum and not inclusive)
+                or (maximum is not None and x > maximum)):
+            raise argparse.ArgumentTypeError(f"must be {bound}{why}, got {text!r}")
         return x
 
     return parse
 
 
+MAX_TRIALS = 100_000  # a trial is a whole run (about a second of CPU): 10^5 of them are a day on 2 cores
 positive_float = number(float, 0.0, inclusive=False)
+trial_count = number(int, 0, inclusive=False, maximum=MAX_TRIALS,
+                     why=" (each trial is a whole run; split a larger study into sweeps with different --seed)")
 positive_int = number(int, 0, inclusive=False)
 nonneg_int = number(int, 0, inclusive=True)
 
@@ -58,6 +62,76 @@ def check_output(path: str | None, flag: str) -> None:
         raise UsageError(f"{flag} {path}: folder {folder} is not writable")
     if os.path.isdir(path):
         raise UsageError(f"{flag} {path}: is a folder")
+
+
+def check_distinct_outputs(outputs: list[tuple[str, str | None]]) -> None:
+    """Two outputs on one file would keep only one of them: UsageError before the run. outputs: (flag, path)."""
+    seen: dict[str, str] = {}
+    for flag, path in outputs:
+        if path is None:
+            continue
+        key = os.path.realpath(path)
+        if key in seen and not _is_device(key):
+            raise UsageError(f"{seen[key]} and {flag} both write {path}: give each output its own file")
+        seen.setdefault(key, flag)
+
+
+def _is_device(path: str) -> bool:
+    """A character device such as /dev/null takes any number of writers."""
+    import stat
+
+    try:
+        return stat.S_ISCHR(os.stat(path).st_mode)
+    except OSError:
+        return False
+
+
+class Stdout:
+    """What the commands print to: the real stdout, except that a reader who went away (`| head -1`) ends the
+    printing quietly, and a stdout that cannot take more (`> /dev/full`) ends it with `error` set, for one line
+    at the end. Either way the run goes on and ends with its own status."""
+
+    def __init__(self, stream):
+        self.stream, self.reader_gone, self.error = stream, False, None
+
+    def write(self, text: str) -> int:
+        if not (self.reader_gone or self.error):
+            self._guard(self.stream.write, text)
+        return len(text)
+
+    def flush(self) -> None:
+        if not (self.reader_gone or self.error):
+            self._guard(self.stream.flush)
+
+    def _guard(self, call, *args) -> None:
+        try:
+            call(*args)
+        except BrokenPipeError:
+            self.reader_gone = True
+            self._silence()
+        except OSError as err:
+            self.error = err.strerror or str(err)
+            self._silence()
+
+    def _silence(self) -> None:
+        """Point the file descriptor at /dev/null, so the buffer's last flush at exit cannot fail again."""
+        try:
+            fd = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(fd, self.stream.fileno())
+            os.close(fd)
+        except (OSError, ValueError, AttributeError):
+            pass
+
+    def __getattr__(self, name):
+        return getattr(self.stream, name)
+
+    def ending_status(self, status: int) -> int:
+        """The command's exit status, after one line on stderr if stdout could not take the output."""
+        self.flush()
+        if self.error is None:
+            return status
+        sys.stderr.write(f"mmsim: cannot write to standard output: {self.error}\n")
+        return status if status != EXIT_OK else EXIT_OUTPUT
 
 
 def sigterm_as_interrupt() -> None:

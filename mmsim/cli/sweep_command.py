@@ -8,7 +8,7 @@ import sys
 import time
 from collections.abc import Sequence
 
-from mmsim.cli.common import check_output, say_why, sigterm_as_interrupt
+from mmsim.cli.common import check_distinct_outputs, check_output, say_why, sigterm_as_interrupt
 from mmsim.output.verdict import STATUSES, Verdict
 from mmsim.terminal import ProgressLine
 
@@ -47,10 +47,11 @@ def sweep(args: argparse.Namespace) -> int:
     from mmsim.output.files import write_json_atomic
     from mmsim.scenario.loader import load_scenario, with_overrides
     from mmsim.scenario.types import Sweep
-    from mmsim.sweep import aggregate, draw_trials, run_trials, window_names
+    from mmsim.sweep import SweepInterrupted, aggregate, draw_trials, run_trials, window_names
 
     check_output(args.out, "--out")
     check_output(args.plot, "--plot")
+    check_distinct_outputs([("--out", args.out), ("--plot", args.plot)])
     if args.plot:
         from mmsim.output.sweep_plot import check_plotting
 
@@ -63,14 +64,24 @@ def sweep(args: argparse.Namespace) -> int:
     bar = ProgressLine(lambda done, total: f"sweep: {done:.0f} / {total:.0f} trials")
     sigterm_as_interrupt()
     wall0 = time.perf_counter()
+    interrupted = None  # the indices of the trials not finished, when the sweep was interrupted
     try:
         rows = run_trials(scenario, trials, controller=args.controller, ik=args.ik, workers=args.workers,
                           ray_address=args.ray, progress=bar)
+    except SweepInterrupted as stop:
+        rows = stop.rows
+        done = {r["index"] for r in rows}
+        interrupted = [t.index for t in trials if t.index not in done]
     finally:
         bar.close()
     wall = time.perf_counter() - wall0
     totals = aggregate(rows)
     verdict = Verdict(**totals["verdict"])
+    if interrupted is not None:
+        verdict = Verdict("interrupted", f"the sweep was interrupted (Ctrl-C or SIGTERM) after {len(rows)} of "
+                                         f"{len(trials)} trials; the finished ones are kept, {len(interrupted)} "
+                                         "did not run to the end", None)
+        totals["verdict"] = verdict.as_dict()
 
     def mm(x):
         return "n/a" if x is None else f"{1000 * x:.1f} mm"
@@ -93,6 +104,7 @@ def sweep(args: argparse.Namespace) -> int:
             "scenario": scenario.name, "source": scenario.source, "controller": args.controller,
             "ik": args.ik, "seed": args.seed, "n_trials": len(rows), "duration_s": scenario.duration,
             "ray": args.ray is not None, "wall_time_s": wall, "exit_status": verdict.exit_status,
+            "interrupted": interrupted is not None, "unfinished_trials": interrupted or [],
             "sweep": {"base_offset_xy_m": sw.base_offset_xy, "base_offset_yaw_deg": math.degrees(sw.base_offset_yaw),
                       "disturbance_shift_s": sw.disturbance_shift,
                       "disturbance_duration_scale": list(sw.disturbance_duration_scale),
@@ -104,6 +116,8 @@ def sweep(args: argparse.Namespace) -> int:
             from mmsim.output.sweep_plot import plot_sweep
 
             plot_sweep(payload, args.plot)
-    if failing:
+    if interrupted is not None:
+        say_why(verdict)
+    elif failing:
         say_why(verdict, who=f"{len(failing)} of {len(rows)} trials failed; worst: ")
     return verdict.exit_status

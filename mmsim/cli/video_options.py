@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 
 from mmsim import DISTRIBUTION
 from mmsim.cli.common import check_output, positive_float, positive_int
 from mmsim.errors import UsageError
 
+# MUJOCO_GL values `import mujoco` accepts on Linux: the backends, and the words that switch GL on or off.
+MUJOCO_GL_BACKENDS = ("egl", "osmesa", "glfw", "glx")
+MUJOCO_GL_SWITCHES = ("", "enable", "enabled", "on", "true", "1", "disable", "disabled", "off", "false", "0")
 DEFAULT_FPS = 30
 DEFAULT_SIZE = (640, 360)
 _OPTIONS = (("video_fps", "--video-fps"), ("video_size", "--video-size"), ("video_speed", "--video-speed"))
@@ -36,6 +41,21 @@ def add_video_options(run: argparse.ArgumentParser) -> None:
                    help=f"frame size in pixels (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}; even for .mp4)")
     g.add_argument("--video-speed", type=positive_float, metavar="X",
                    help="simulated seconds per second of video (default 1: real time; 4 plays four times as fast)")
+
+
+def check_mujoco_gl(rendering: bool, warn) -> None:
+    """`import mujoco` raises for a MUJOCO_GL it does not know. Before anything imports it: with --video that is
+    bad input (UsageError naming the variable); without, nothing is rendered, so the variable is set aside
+    for this process with one warning (warn gets the line)."""
+    raw = os.environ.get("MUJOCO_GL")
+    if raw is None or raw.strip().lower() in MUJOCO_GL_BACKENDS + MUJOCO_GL_SWITCHES or sys.platform != "linux":
+        return
+    if rendering:
+        raise UsageError(f"--video: MUJOCO_GL={raw} is not an OpenGL backend MuJoCo knows "
+                         f"({', '.join(MUJOCO_GL_BACKENDS)}); unset it and mmsim chooses one that renders here")
+    os.environ["MUJOCO_GL"] = "disable"
+    warn(f"MUJOCO_GL={raw} is not an OpenGL backend MuJoCo knows ({', '.join(MUJOCO_GL_BACKENDS)}); this run "
+         "renders nothing, so it is ignored")
 
 
 def video_recorder(args: argparse.Namespace, duration_s: float):

@@ -87,6 +87,11 @@ class ReferenceLaw(abc.ABC):
         """s_B_dot [1/s] of the base reference (|r_B'| = v_B0, eq. 13), given the gripper reference's final
         rate s_A_dot (after any governor)."""
 
+    def base_rate_at_end(self, c: Coordination) -> float:
+        """s_B_dot [1/s] once the gripper reference stands at the path's end. The paper's virtual vehicles both
+        stop there (0, the default); a law may keep bringing the base reference to its separation."""
+        return 0.0
+
 
 class BaseLaw(abc.ABC):
     """The base's law: its unicycle command toward the base reference."""
@@ -105,6 +110,9 @@ class ReferenceGovernor(abc.ABC):
 
     telemetry_fields: tuple[str, ...] = ()
 
+    def reset(self) -> None:
+        """The start of a run: forget anything a previous run left."""
+
     @abc.abstractmethod
     def limit(self, c: Coordination, s_A_dot: float) -> tuple[float, tuple[float, ...]]:
         """(the bounded s_A_dot, telemetry values)."""
@@ -114,6 +122,9 @@ class TaskStage(abc.ABC):
     """Acts on the desired world velocity of the wrist centre before the IK."""
 
     telemetry_fields: tuple[str, ...] = ()
+
+    def reset(self) -> None:
+        """The start of a run: forget anything a previous run left."""
 
     @abc.abstractmethod
     def apply(self, c: Coordination, r_A_dot: tuple[float, float, float], v_B: float,
@@ -125,6 +136,9 @@ class JointStage(abc.ABC):
     """Acts on the arm's joint rates j1..j3 after the IK: the last word before the command."""
 
     telemetry_fields: tuple[str, ...] = ()
+
+    def reset(self) -> None:
+        """The start of a run: forget anything a previous run left (a stage that measures over time)."""
 
     @abc.abstractmethod
     def apply(self, c: Coordination, observation: Observation, q_dot: tuple[float, float, float],
@@ -174,6 +188,8 @@ class CoordinatedController(Controller):
         self.v_B = self.omega_B = 0.0  # the previous tick's command, for the acceleration limits
         self.wrist_hold = tuple(float(v) for v in observation.arm_q[3:6])
         self.base_law.reset(float(theta_B))
+        for part in ((self.governor,) if self.governor is not None else ()) + self.task_stages + self.joint_stages:
+            part.reset()
 
     @property
     def at_path_end(self) -> bool:
@@ -219,7 +235,7 @@ class CoordinatedController(Controller):
             extra += tm
         s_B_dot = self.reference_law.base_rate(c, s_A_dot)
         if self.at_path_end:
-            s_A_dot = s_B_dot = 0.0
+            s_A_dot, s_B_dot = 0.0, self.reference_law.base_rate_at_end(c)
         x_Bd_dot, y_Bd_dot = c.dp_B * s_B_dot, c.dq_B * s_B_dot
 
         # 4. Base law, then the base's speed and acceleration limits.

@@ -1,9 +1,10 @@
 """The guard: the parts that keep the wrist in the dextrous workspace whatever the paper's law asks
 (docs/paper.md, section 6). Each is a stage of the pipeline in `mmsim.control.coordinated`.
 
-- `WorkspaceBounds`: the bounds the guard keeps, inside the checked ones by its margin:
-  Pmax' = P_max - margin, Pmin' = P_min + margin, r_c = d3 + shoulder_margin + margin (the shoulder
-  singularity, rho = 0, is the cylinder of radius d3 around axis 1).
+- `WorkspaceBounds` (`mmsim.model.workspace`, where the loader's checks read it too): the bounds the guard
+  keeps, inside the checked ones by its margin: Pmax' = P_max - margin, Pmin' = P_min + margin,
+  r_c = d3 + shoulder_margin + margin (the shoulder singularity, rho = 0, is the cylinder of radius d3
+  around axis 1).
 - `SafetyGovernor` (a `ReferenceGovernor`): the gripper reference moves only as far as the shell around
   the actual shoulder allows. With e_d = r_Ad - s and g = e_d . r_A', s_A_dot <= kappa h_out(e_d) / (2 g)
   for g > 0, and the mirror bounds for the inner shell and the cylinder. The shoulder's own motion is left
@@ -17,27 +18,11 @@
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 from mmsim.control.coordinated import Coordination, ReferenceGovernor
-from mmsim.model import workspace as wsp
-from mmsim.model.spec import ArmGeometry
-from mmsim.scenario.types import Guard, Workspace
+from mmsim.model.workspace import WorkspaceBounds
 
-
-class WorkspaceBounds(NamedTuple):
-    """The guard's bounds [m]: the checked workspace shrunk by the guard's margin."""
-
-    P_out: float  # P_max - margin
-    P_in: float  # P_min + margin
-    r_cyl: float  # d3 + shoulder_margin + margin
-    z_shoulder: float  # the shoulder's height above the floor
-
-    @classmethod
-    def of(cls, geometry: ArmGeometry, workspace: Workspace, guard: Guard) -> "WorkspaceBounds":
-        return cls(workspace.P_max - guard.margin, workspace.P_min + guard.margin,
-                   wsp.shoulder_singularity_radius(geometry, workspace.shoulder_margin + guard.margin),
-                   geometry.shoulder_height_m)
+__all__ = ["SafetyGovernor", "WorkspaceBounds"]
 
 
 class SafetyGovernor(ReferenceGovernor):

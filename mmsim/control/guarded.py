@@ -39,7 +39,7 @@ class SeparationReferenceLaw(PaperReferenceLaw):
     def __init__(self, gains: Gains, guard: Guard):
         super().__init__(gains)
         self.guard = guard
-        self.R_d = guard.R_d if guard.R_d is not None else 0.5 * (gains.R_min + gains.R_max)
+        self.R_d = guard.separation(gains)
 
     def separation_phi(self, rho_r: float, v_A_along: float) -> float:
         """phi = clip(v_A / v_B0 + (rho_r - R_d) / w, -phi_max, phi_max); v_A_along [m/s], rho_r [m]."""
@@ -53,6 +53,11 @@ class SeparationReferenceLaw(PaperReferenceLaw):
     def base_rate(self, c: Coordination, s_A_dot: float) -> float:
         v_A_along = (c.dp_A * c.dp_B + c.dq_A * c.dq_B) / self.gains.v_B0 * s_A_dot  # along the base path
         return self.eq7(self.separation_phi(c.rho_r, v_A_along), c.rho_B)
+
+    def base_rate_at_end(self, c: Coordination) -> float:
+        """The gripper reference waits at the path's end; the base reference still closes (or opens) the
+        separation to R_d, so a base that is still far away brings the wrist to the end."""
+        return self.eq7(self.separation_phi(c.rho_r, 0.0), c.rho_B)
 
 
 class ReversingBaseLaw(PaperBaseLaw):

@@ -20,9 +20,21 @@ they still move the wrist as close to where the IK wanted as the constraints all
 outside the guard's margins (a push) and the joints unable to bring it back at the barrier's rate, the
 barrier rows become soft: the least violation the joint limits allow.
 
+The joints are velocity servos: a load on a joint (a push, the base stopping under the arm, a contact, a weak
+actuator) makes it run slower or faster than commanded by the load over the servo's gain, and a barrier that
+assumed the commanded rate would let the wrist settle beyond its bound by that error over kappa. So the
+barrier rows use the rate the joint will actually run at: the command minus the servo's error, measured
+from the joint angles over the last control period (e_i = u_i(previous) - (q_i - q_i(previous)) / dt, the
+load's share of the command that did not become motion). A load that persists is then met exactly; what
+is left is its change within one period, which the guard's margin covers.
+
 Sampled at ctrl_dt, the conditions hold at the tick's start; over the tick the held rates change h by a
-second-order term, and the servos lag the command: the guard's margin covers both
-(`mmsim.scenario.feasibility.minimum_guard_margin` derives the bound and the loader enforces it).
+second-order term, the servos lag the command, and a load that starts or stops is measured one period
+late: the guard's margin covers all three (`mmsim.scenario.feasibility.minimum_guard_margin` derives the
+bound from the robot's servos and the scenario's pushes, and the loader enforces it; docs/paper.md, section 6).
+
+A joint-rate command that is not finite (NaN, inf: from an IK, or from a user's stage) is never clamped into
+motion: `apply` raises `NonFiniteCommand`, and the runner ends the run as a fault with its reason.
 """
 
 from __future__ import annotations
@@ -33,10 +45,9 @@ import daqp
 import numpy as np
 
 from mmsim.control.coordinated import Coordination, JointStage
-from mmsim.control.guard import WorkspaceBounds
-from mmsim.model.spec import ArmGeometry, RobotLimits
-
-JOINT_STOP_RAD = 0.02  # the arm comes to rest this far short of each joint limit [rad]
+from mmsim.errors import NonFiniteCommand
+from mmsim.model.spec import JOINT_STOP_RAD, ArmGeometry, RobotLimits
+from mmsim.model.workspace import WorkspaceBounds
 EPS_M2 = 1e-4  # damping of the metric [m^2 per (rad/s)^2]: 1 rad/s of joint rate weighs as 1 cm/s of wrist
 _SOFT, _HARD = 8, 0  # daqp's constraint senses
 _INF = 1e30
@@ -45,7 +56,7 @@ _INF = 1e30
 class WorkspaceSafetyFilter(JointStage):
     """The barrier conditions and the joint limits of the module docstring, on the final joint rates."""
 
-    telemetry_fields = ("guard_radial_mps", "guard_active")
+    telemetry_fields = ("guard_radial_mps", "guard_active", "guard_servo_error_j3")
 
     def __init__(self, geometry: ArmGeometry, limits: RobotLimits, bounds: WorkspaceBounds, kappa: float,
                  joint_limit_margin: float):
@@ -57,6 +68,21 @@ class WorkspaceSafetyFilter(JointStage):
         self._A[0, 2] = 1.0
         self._upper, self._lower = np.zeros(5), np.zeros(5)  # 3 joint bounds, then the 2 rows
         self._sense = np.zeros(5, dtype=np.int32)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous period (a new run): no servo error is known yet."""
+        self._last: tuple[float, tuple, tuple] | None = None  # (t [s], q j1..j3 [rad], command [rad/s])
+
+    def servo_error(self, t: float, q) -> tuple[float, float, float]:
+        """The joints' servo errors [rad/s] over the last period: what was commanded minus what the joint
+        angles show was run, (u - dq/dt); zeros when no previous period of this run is known."""
+        last = self._last
+        if last is None or not t > last[0]:
+            return (0.0, 0.0, 0.0)
+        t0, q0, u = last
+        dt = t - t0
+        return (u[0] - (q[0] - q0[0]) / dt, u[1] - (q[1] - q0[1]) / dt, u[2] - (q[2] - q0[2]) / dt)
 
     def joint_box(self, q) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """(lower, upper) joint rates j1..j3 [rad/s] the speed limits and the stops allow at angles q."""
@@ -86,15 +112,24 @@ class WorkspaceSafetyFilter(JointStage):
 
     def apply(self, c: Coordination, observation, q_dot, v_B: float, omega_B: float):
         q = observation.arm_q
+        x1, x2, x3 = q_dot
+        if not (math.isfinite(x1) and math.isfinite(x2) and math.isfinite(x3)):
+            raise NonFiniteCommand(f"the joint rates j1..j3 handed to the safety filter are not finite ({x1}, {x2}, "
+                                   f"{x3} rad/s); they are never turned into motion")
         lo, hi = self.joint_box(q)
         G, s_lo, s_hi, a2_, a3_, cyl_lo, P = self.barrier_rows(q)
-        x1, x2, x3 = q_dot
+        e1, e2, e3 = self.servo_error(observation.t, q)
+        # The joints will run at (u - e): the rows on u shift by the rates the servos' errors take away.
+        s_lo, s_hi, cyl_lo = s_lo + G * e3, s_hi + G * e3, cyl_lo + a2_ * e2 + a3_ * e3
         if (lo[0] <= x1 <= hi[0] and lo[1] <= x2 <= hi[1] and lo[2] <= x3 <= hi[2]
                 and s_lo <= G * x3 <= s_hi and a2_ * x2 + a3_ * x3 >= cyl_lo):
-            return q_dot, (0.0, 0.0)
-        out = self._solve(q, q_dot, lo, hi, G, s_lo, s_hi, a2_, a3_, cyl_lo)
-        # The change of the shoulder-wrist distance's rate this made [m/s]: d|e|/dt = -G q3_dot / (2 |e|).
-        return out, (-G * (out[2] - x3) / (2.0 * P), 1.0)
+            out, telemetry = q_dot, (0.0, 0.0, e3)
+        else:
+            out = self._solve(q, q_dot, lo, hi, G, s_lo, s_hi, a2_, a3_, cyl_lo)
+            # The change of the shoulder-wrist distance's rate this made [m/s]: d|e|/dt = -G q3_dot / (2 |e|).
+            telemetry = (-G * (out[2] - x3) / (2.0 * P), 1.0, e3)
+        self._last = (observation.t, (q[0], q[1], q[2]), out)
+        return out, telemetry
 
     def _solve(self, q, q_nom, lo, hi, G, s_lo, s_hi, a2_, a3_, cyl_lo) -> tuple[float, float, float]:
         g = self.geometry
@@ -116,7 +151,7 @@ class WorkspaceSafetyFilter(JointStage):
         if flag < 1:  # the barriers cannot all hold within the joint limits: the least violation
             sense[3:] = _SOFT
             x, _, flag, _ = daqp.solve(H, f, A, upper, lower, sense, primal_tol=1e-12)
-        if flag < 1:  # not even that (cannot happen with a non-empty joint box): stop the arm
-            return (0.0, 0.0, 0.0)
+        if flag < 1 or not np.all(np.isfinite(x)):  # not even that (cannot happen with a non-empty joint
+            return (0.0, 0.0, 0.0)  # box, but a solver's failure must never pass a command on): stop the arm
         return (min(hi[0], max(lo[0], float(x[0]))), min(hi[1], max(lo[1], float(x[1]))),
                 min(hi[2], max(lo[2], float(x[2]))))

@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from mmsim import DISTRIBUTION
+from mmsim.errors import ModelError
 from mmsim.model.spec import ARM_BODIES
 
 VISUAL_GROUP = 2
@@ -62,7 +63,7 @@ def read_stl(path: str) -> tuple[np.ndarray, np.ndarray]:
     else:
         corners = np.array(_VERTEX.findall(raw), dtype=float)
     if corners.size == 0 or corners.shape[0] % 3:
-        raise ValueError(f"{path}: not a triangle mesh")
+        raise ModelError(f"{path}: not a triangle mesh")
     vertices, index = np.unique(corners.astype(float), axis=0, return_inverse=True)
     faces = index.reshape(-1, 3).astype(np.int32)
     faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])]

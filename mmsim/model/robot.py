@@ -21,7 +21,7 @@ import numpy as np
 from mmsim.errors import ModelError
 from mmsim.model import meshes as puma_meshes
 from mmsim.model.kinematics import unicycle_to_planar
-from mmsim.model.spec import ARM_BODIES, ARM_JOINTS, BASE_JOINTS, JOINTS, ArmGeometry, RobotLimits
+from mmsim.model.spec import ARM_BODIES, ARM_JOINTS, BASE_JOINTS, JOINTS, ArmGeometry, RobotLimits, ServoModel
 
 HOME_KEYFRAME = "home"
 DH_ALPHA_RAD = (math.pi / 2, 0.0, -math.pi / 2, math.pi / 2, -math.pi / 2)
@@ -100,6 +100,7 @@ class Robot:
     sensor_wrist_adr: int  # sensordata address of wrist_from_shoulder: the wrist from the shoulder, base axes
     base_body: int
     home_key: int
+    geom_names: frozenset[str]  # every named geom of the model (an obstacle a scenario adds may not take one)
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> "Robot":
@@ -121,7 +122,7 @@ class Robot:
         limits = RobotLimits(v_max=float(min(ctrl_max[0], ctrl_max[1])), omega_max=float(ctrl_max[2]),
                              accel_max=BASE_ACCEL_MAX, alpha_max=BASE_ALPHA_MAX,
                              q_dot_max=tuple(float(v) for v in ctrl_max[3:]),
-                             servo_time_constant_s=_servo_time_constants(model, joints[3:], actuators[3:], geometry))
+                             **_servo_data(model, joints, actuators, geometry))
         return cls(
             model=model,
             geometry=geometry,
@@ -137,6 +138,7 @@ class Robot:
             sensor_wrist_adr=int(model.sensor_adr[sensor]),
             base_body=base,
             home_key=_id(model, mujoco.mjtObj.mjOBJ_KEY, HOME_KEYFRAME, "keyframe"),
+            geom_names=frozenset(n for n in (model.geom(g).name for g in range(model.ngeom)) if n),
         )
 
     # Named views of an MjData. These return copies (small arrays) or write in place.
@@ -183,25 +185,63 @@ class Robot:
         return float(math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]))
 
 
-SERVO_SAMPLES = 64  # arm configurations over which each joint's largest inertia is taken
+SERVO_SAMPLES = 128  # arm configurations over which inertias, couplings and levers are taken at their largest
 
 
-def _servo_time_constants(model: mujoco.MjModel, joints: list[int], actuators: list[int],
-                          geometry: ArmGeometry) -> tuple[float, ...]:
-    """Per arm joint: max over configurations of M_ii (armature included) / (kv + damping) [s]."""
+def _servo_data(model: mujoco.MjModel, joints: list[int], actuators: list[int], geometry: ArmGeometry) -> dict:
+    """RobotLimits' servo_time_constant_s and servos, computed once per robot (the scene's obstacles do not
+    change them)."""
+    arrays = (model.body_mass, model.body_inertia, model.body_ipos, model.body_iquat, model.body_pos,
+              model.body_quat, model.dof_armature, model.dof_damping, model.actuator_gainprm,
+              model.actuator_forcerange, model.jnt_range, model.body_gravcomp)
+    key = b"".join(np.ascontiguousarray(a).tobytes() for a in arrays) + bytes(joints) + bytes(actuators)
+    if key not in _SERVO_DATA:
+        _SERVO_DATA[key] = _servo_data_of(model, tuple(joints), tuple(actuators), geometry)
+    return _SERVO_DATA[key]
+
+
+_SERVO_DATA: dict[bytes, dict] = {}  # by the model's mass, inertia, joint and actuator arrays
+
+
+def _servo_data_of(model: mujoco.MjModel, joints: tuple, actuators: tuple, geometry: ArmGeometry) -> dict:
+    """Over SERVO_SAMPLES configurations within the joints' ranges: each arm joint's largest inertia (armature
+    included) over (kv + damping), its servo's time constant [s]; the levers of every body's centre of mass
+    about the axes of j1..j3 (|d(com)/dq_i|, the joint's Jacobian column at the com) [m]; j3's couplings to
+    the base's translation and to j1, j2 in the joint-space inertia [kg m], [kg m^2]."""
     data = mujoco.MjData(model)
+    arm = joints[3:]
     dofs = [int(model.jnt_dofadr[j]) for j in joints]
-    qadr = [int(model.jnt_qposadr[j]) for j in joints]
+    arm_dofs, qadr = dofs[3:], [int(model.jnt_qposadr[j]) for j in arm]
+    bodies = ("base", *ARM_BODIES)
+    body_ids = [_id(model, mujoco.mjtObj.mjOBJ_BODY, b, "body") for b in bodies]
     rng = np.random.default_rng(0)
     M = np.zeros((model.nv, model.nv))
-    inertia = np.zeros(len(joints))
-    for q in rng.uniform(geometry.q_min, geometry.q_max, size=(SERVO_SAMPLES, len(joints))):
+    jacp = np.zeros((3, model.nv))
+    inertia = np.zeros(len(arm))
+    lever = np.zeros((len(bodies), 3))
+    base_coupling = 0.0
+    arm_coupling = np.zeros(2)
+    j1, j2, j3 = arm_dofs[:3]
+    for q in rng.uniform(geometry.q_min, geometry.q_max, size=(SERVO_SAMPLES, len(arm))):
         data.qpos[qadr] = q
         mujoco.mj_forward(model, data)
         mujoco.mj_fullM(model, data, M)
-        inertia = np.maximum(inertia, M[dofs, dofs])
-    gain = model.actuator_gainprm[actuators, 0] + model.dof_damping[dofs]
-    return tuple(float(v) for v in inertia / gain)
+        inertia = np.maximum(inertia, M[arm_dofs, arm_dofs])
+        base_coupling = max(base_coupling, float(np.hypot(M[j3, dofs[0]], M[j3, dofs[1]])))
+        arm_coupling = np.maximum(arm_coupling, np.abs(M[j3, [j1, j2]]))
+        for k, b in enumerate(body_ids):
+            mujoco.mj_jacBodyCom(model, data, jacp, None, b)
+            lever[k] = np.maximum(lever[k], np.linalg.norm(jacp[:, [j1, j2, j3]], axis=0))
+    kv = model.actuator_gainprm[list(actuators[3:]), 0]
+    gain = kv + model.dof_damping[arm_dofs]
+    servos = ServoModel(
+        kv=tuple(float(v) for v in kv),
+        torque_max=tuple(float(v) for v in model.actuator_forcerange[list(actuators[3:]), 1]),
+        lever_m=tuple((name, tuple(float(v) for v in lever[k])) for k, name in enumerate(bodies)),
+        base_coupling_kg_m=base_coupling, arm_coupling_kg_m2=(float(arm_coupling[0]), float(arm_coupling[1])),
+        base_force_max_N=float(min(model.actuator_forcerange[actuators[0], 1], model.actuator_forcerange[actuators[1], 1])),
+        total_mass_kg=float(model.body_subtreemass[body_ids[0]]))
+    return {"servo_time_constant_s": tuple(float(v) for v in inertia / gain), "servos": servos}
 
 
 @functools.lru_cache(maxsize=1)

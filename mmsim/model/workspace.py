@@ -72,6 +72,23 @@ def projected_bounds(P_lo: float, P_hi: float, dz, r_singular: float) -> tuple[n
     return lo, hi
 
 
+class WorkspaceBounds(NamedTuple):
+    """The bounds the guard keeps [m]: the checked workspace [P_min, P_max] shrunk by the guard's margin, and
+    the shoulder's singular cylinder (radius d3) widened by the workspace's shoulder margin and the guard's."""
+
+    P_out: float  # P_max - margin
+    P_in: float  # P_min + margin
+    r_cyl: float  # d3 + shoulder_margin + margin
+    z_shoulder: float  # the shoulder's height above the floor
+
+    @classmethod
+    def of(cls, geometry: ArmGeometry, workspace, guard) -> "WorkspaceBounds":
+        """From a scenario's `Workspace` (P_min, P_max, shoulder_margin) and `Guard` (margin)."""
+        return cls(workspace.P_max - guard.margin, workspace.P_min + guard.margin,
+                   shoulder_singularity_radius(geometry, workspace.shoulder_margin + guard.margin),
+                   geometry.shoulder_height_m)
+
+
 def height_reach(P_hi: float, r_singular: float) -> float:
     """Largest |dz| [m] at which the shell of outer radius P_hi reaches outside the singular cylinder."""
     return math.sqrt(max(0.0, P_hi * P_hi - r_singular * r_singular))

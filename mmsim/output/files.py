@@ -1,7 +1,9 @@
 """Writing output files whole or not at all: a temporary file beside the target, renamed into place.
 
 The temporary file is created with mode 0666 and the kernel applies the user's umask (and a folder's
-default ACL), so the result has the permissions any new file gets; mkstemp would make it 0600.
+default ACL), so the result has the permissions any new file gets; mkstemp would make it 0600. A symlink is
+followed: its target is the file written (the link stays a link). A target that exists and is not a regular
+file (/dev/null, a named pipe, a terminal) is written through, never replaced.
 """
 
 from __future__ import annotations
@@ -9,8 +11,20 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import stat
 from collections.abc import Callable
 from typing import IO
+
+
+def output_target(path: str | os.PathLike) -> tuple[str, bool]:
+    """(the file an output to `path` writes: a symlink's target, followed; True when that exists and is not a
+    regular file, so it is written through rather than replaced)."""
+    real = os.path.realpath(os.fspath(path))
+    try:
+        mode = os.stat(real).st_mode
+    except OSError:
+        return real, False
+    return real, not stat.S_ISREG(mode)
 
 
 def _create_beside(path: str) -> tuple[int, str]:
@@ -27,23 +41,29 @@ def _create_beside(path: str) -> tuple[int, str]:
 
 class PendingFile:
     """A temporary file beside `path` (same extension), for an output written over a long time (a video):
-    commit() renames it to `path` (created 0666, so the umask decides its permissions), discard() removes it."""
+    commit() renames it to `path` (created 0666, so the umask decides its permissions), discard() removes it.
+    A path that is not a regular file (/dev/null) is written through: `tmp` is the path itself."""
 
     def __init__(self, path: str | os.PathLike):
-        self.path = os.fspath(path)
-        fd, self.tmp = _create_beside(self.path)
-        os.close(fd)
+        self.path, self.through = output_target(path)
+        if self.through:
+            self.tmp = self.path
+        else:
+            fd, self.tmp = _create_beside(self.path)
+            os.close(fd)
 
     def commit(self) -> None:
-        os.replace(self.tmp, self.path)
+        if not self.through:
+            os.replace(self.tmp, self.path)
 
     def discard(self) -> None:
-        if os.path.exists(self.tmp):
+        if not self.through and os.path.exists(self.tmp):
             os.unlink(self.tmp)
 
 
 def write_atomic(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> None:
-    """Call write(file) on a temporary file in path's folder, then rename it to path."""
+    """Call write(file) on a temporary file in path's folder, then rename it to path (a path that is not a
+    regular file is written through). OSError (a full disk ...) leaves the target as it was."""
     pending = PendingFile(path)
     try:
         with open(pending.tmp, "wb") as f:

@@ -12,6 +12,7 @@ from typing import NamedTuple, Protocol
 import mujoco
 import numpy as np
 
+from mmsim.errors import OutputError
 from mmsim.model.workspace import Shell
 from mmsim.scenario.types import Rates, Scenario
 
@@ -72,7 +73,9 @@ class Recorders:
         for r in self.recorders:
             try:
                 r.end()
-            except Exception as err:  # close the others whole before reporting the first failure
+            except Exception as err:  # close the others whole before reporting the failures
                 errors.append(err)
-        if errors:
+        if len(errors) == 1 or (errors and not all(isinstance(e, OutputError) for e in errors)):
             raise errors[0]
+        if errors:
+            raise OutputError(*(m for e in errors for m in e.messages))

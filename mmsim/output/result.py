@@ -59,6 +59,9 @@ class Result:
     fault: str | None = None
     fault_time_s: float | None = None
     interrupted: bool = False
+    # How the controller failed (verdict controller_error): at_s, method, exception, its own traceback lines.
+    controller_failure: dict | None = None
+    output_failures: tuple[str, ...] = ()  # recordings that could not be written, one sentence each
 
     # ---------------------------------------------------------------------------------------------
     @property

@@ -85,6 +85,7 @@ def summary(r: Result) -> dict:
         },
         "commands": {"clipped_ticks": r.clipped, "singular_ticks": r.singular_ticks},
         "fault": None if r.fault is None else {"message": r.fault, "sim_time_s": r.fault_time_s},
+        "controller_error": r.controller_failure,
         "interrupted": r.interrupted,
     }
     diff = r.ik_difference

@@ -3,8 +3,9 @@
 
 Precedence, first to last: interrupted (the run was cut short by Ctrl-C or SIGTERM: nothing after that
 was simulated), violated (the workspace was left: the property CI asserts, reported even if the run went
-on to fail otherwise), fault (the simulation diverged), incomplete (the path was not finished: stalled,
-blocked, or out of time), ok.
+on to fail otherwise), fault (the run could not go on: the simulation diverged, or a command was not
+finite), controller_error (the controller raised, or returned something that is not a command), incomplete
+(the path was not finished: stalled, blocked, or out of time), ok.
 """
 
 from __future__ import annotations
@@ -12,8 +13,11 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import NamedTuple
 
-STATUSES = ("interrupted", "violated", "fault", "incomplete", "ok")  # in order of precedence
-EXIT_STATUS = {"ok": 0, "violated": 1, "incomplete": 1, "fault": 3, "interrupted": 130}
+from mmsim.errors import EXIT_FAILED, EXIT_FAULT, EXIT_INTERRUPTED, EXIT_OK
+
+STATUSES = ("interrupted", "violated", "fault", "controller_error", "incomplete", "ok")  # in order of precedence
+EXIT_STATUS = {"ok": EXIT_OK, "violated": EXIT_FAILED, "incomplete": EXIT_FAILED, "fault": EXIT_FAULT,
+               "controller_error": EXIT_FAULT, "interrupted": EXIT_INTERRUPTED}
 
 
 class Verdict(NamedTuple):

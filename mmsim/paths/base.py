@@ -34,6 +34,9 @@ Point2 = tuple[float, float]
 Point3 = tuple[float, float, float]
 
 EPS_LENGTH = 1e-9  # [m] horizontal distances below this count as zero.
+# [m] a path's lengths (radii, wavelengths, half widths, ...): shorter ones make curvatures that no wrist can
+# follow and, near the smallest floats, that are not even finite; longer ones leave the world's bounds.
+MIN_LENGTH_M, MAX_LENGTH_M = 1e-6, 1e5
 EPS_TURN = 1e-6  # [rad] Polyline turns within this of 0 (collinear) or pi (reversal) are rejected.
 
 
@@ -54,6 +57,14 @@ def positive(name: str, value: float) -> float:
     x = real(name, value)
     if x <= 0.0:
         raise PathError(name, f"must be > 0, got {x}")
+    return x
+
+
+def length_m(name: str, value: float) -> float:
+    """A length [m] in [MIN_LENGTH_M, MAX_LENGTH_M]: everything derived from it (curvature) stays finite."""
+    x = positive(name, value)
+    if not MIN_LENGTH_M <= x <= MAX_LENGTH_M:
+        raise PathError(name, f"must be in [{MIN_LENGTH_M:g}, {MAX_LENGTH_M:g}] m, got {x}")
     return x
 
 
@@ -183,6 +194,10 @@ class Path(abc.ABC):
         """Minimum of sqrt(p'^2 + q'^2) over n samples; the paper requires it to be nonzero."""
         d1 = self._evaluate_samples(n)[:, 1, :]
         return float(np.min(np.hypot(d1[:, 0], d1[:, 1])))
+
+    def max_speed(self, n: int = 2001) -> float:
+        """Maximum of the 3-D speed |dr/ds| over n samples; s_end times it bounds the path's length."""
+        return float(np.max(np.linalg.norm(self._evaluate_samples(n)[:, 1, :], axis=1)))
 
     def z_range(self, n: int = 2001) -> tuple[float, float]:
         """(z_min, z_max) [m] over n samples."""

@@ -9,7 +9,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mmsim.errors import PathError
-from mmsim.paths.base import (Path, Point2, Point3, EPS_LENGTH, clamp, init_fields, point, positive, real,
+from mmsim.paths.base import (MAX_LENGTH_M, Path, Point2, Point3, EPS_LENGTH, clamp, init_fields, length_m, point,
+                              positive, real,
                               write_arc_xy, write_xy, write_z)
 
 
@@ -61,7 +62,7 @@ class Arc(Path):
         z_start = real("z_start", self.z_start)
         z_end = z_start if self.z_end is None else real("z_end", self.z_end)
         init_fields(self, center=point("center", self.center, 2), sweep_rad=sweep,
-              radius=positive("radius", self.radius),
+              radius=length_m("radius", self.radius),
               start_angle_rad=real("start_angle_rad", self.start_angle_rad),
               z_start=z_start, z_end=z_end)
 
@@ -94,12 +95,12 @@ class Sine(Path):
     z: float
 
     def __post_init__(self) -> None:
-        if real("amplitude", self.amplitude) < 0.0:
-            raise PathError("amplitude", f"must be >= 0, got {self.amplitude}")
+        if not 0.0 <= real("amplitude", self.amplitude) <= MAX_LENGTH_M:
+            raise PathError("amplitude", f"must be in [0, {MAX_LENGTH_M:g}] m, got {self.amplitude}")
         init_fields(self, start=point("start", self.start, 2), z=real("z", self.z),
               heading_rad=real("heading_rad", self.heading_rad), amplitude=float(self.amplitude),
-              length=positive("length", self.length),
-              wavelength=positive("wavelength", self.wavelength))
+              length=length_m("length", self.length),
+              wavelength=length_m("wavelength", self.wavelength))
 
     @property
     def s_end(self) -> float:
@@ -134,8 +135,8 @@ class FigureEight(Path):
 
     def __post_init__(self) -> None:
         init_fields(self, center=point("center", self.center, 2), z=real("z", self.z),
-              half_width=positive("half_width", self.half_width),
-              half_height=positive("half_height", self.half_height),
+              half_width=length_m("half_width", self.half_width),
+              half_height=length_m("half_height", self.half_height),
               heading_rad=real("heading_rad", self.heading_rad),
               start_angle_rad=real("start_angle_rad", self.start_angle_rad),
               laps=positive("laps", self.laps))

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mmsim.errors import PathError
-from mmsim.paths.base import (EPS_LENGTH, EPS_TURN, Path, Point3, clamp, init_fields, points, positive,
+from mmsim.paths.base import (EPS_LENGTH, EPS_TURN, Path, Point3, clamp, init_fields, length_m, points, positive,
                               write_arc_xy, write_cubic, write_xy, write_z)
 
 
@@ -144,7 +144,7 @@ class Polyline(Path):
 
     def __post_init__(self) -> None:
         pts = points("waypoints", self.waypoints, 2)
-        r = positive("corner_radius", self.corner_radius)
+        r = length_m("corner_radius", self.corner_radius)
         joints, pieces = _polyline_pieces(pts, r)
         init_fields(self, waypoints=pts, corner_radius=r, joints=joints, _pieces=pieces)
 

@@ -118,6 +118,9 @@ class ProgressTracker:
         k = last = self.reached
         j, stop = k + 1, min(self._last, k + self.LOOKAHEAD)
         gap2 = math.inf  # squared distance to the next sample
+        if k == self._last:  # the end's sample counts as reached (a start at the end): approach the end itself
+            dx, dy, dz = x - px[k], y - py[k], z - pz[k]
+            gap2 = dx * dx + dy * dy + dz * dz
         while j <= stop:
             dx, dy, dz = x - px[j], y - py[j], z - pz[j]
             d2 = dx * dx + dy * dy + dz * dz

@@ -21,6 +21,9 @@ model it runs. What it checks, in order:
 from __future__ import annotations
 
 import math
+import weakref
+from collections.abc import Iterable
+from typing import NamedTuple
 
 import numpy as np
 
@@ -29,7 +32,7 @@ from mmsim.model import kinematics as kin
 from mmsim.model import workspace as wsp
 from mmsim.model.spec import ARM_JOINTS, ArmGeometry, RobotLimits
 from mmsim.paths import Arc, Line, Path, Polyline, Spline
-from mmsim.scenario.types import Scenario
+from mmsim.scenario.types import Push, Scenario
 
 REACH_SAMPLES = 501  # path samples at which the height and the coordination band are checked
 MAX_COORDINATE_M = 1e4  # [m] every position of a scenario lies within this of the world origin
@@ -48,15 +51,41 @@ class _Fail:
         raise ScenarioError(self.source, field, message)
 
 
-def check_scenario(scenario: Scenario, geometry: ArmGeometry, limits: RobotLimits) -> None:
-    """Raise ScenarioError for the first thing in `scenario` that the robot cannot do."""
+def check_scenario(scenario: Scenario, geometry: ArmGeometry, limits: RobotLimits,
+                   scene_names: frozenset[str] = frozenset()) -> None:
+    """Raise ScenarioError for the first thing in `scenario` that the robot cannot do. scene_names: the geom
+    names the scene already has (an obstacle may not take one)."""
     fail = _Fail(scenario)
+    _obstacle_names(scenario, scene_names, fail)
     _coordinates(scenario, fail)
     _workspace_inside_shell(scenario, geometry, fail)
     _reach(scenario, geometry, fail)
     _speeds(scenario, limits, fail)
     _guard(scenario, geometry, limits, fail)
     _start(scenario, geometry, fail)
+
+
+# Scenarios checked against a robot, by id (a weak reference: a scenario that is gone is forgotten).
+_CHECKED: dict[int, tuple[weakref.ref, tuple]] = {}
+
+
+def ensure_checked(scenario: Scenario, robot) -> None:
+    """check_scenario against robot's geometry, limits and geom names, unless this very scenario passed that
+    check already (load_scenario checks against the shipped robot; the runner then does not check again)."""
+    key = (robot.geometry, robot.limits, getattr(robot, "geom_names", frozenset()))
+    seen = _CHECKED.get(id(scenario))
+    if seen is not None and seen[0]() is scenario and seen[1] == key:
+        return
+    check_scenario(scenario, *key)
+    ident = id(scenario)
+    _CHECKED[ident] = (weakref.ref(scenario, lambda _, ident=ident: _CHECKED.pop(ident, None)), key)
+
+
+def _obstacle_names(sc: Scenario, names: frozenset[str], fail: _Fail) -> None:
+    for i, ob in enumerate(sc.obstacles):
+        if ob.name in names:
+            fail(f"obstacles[{i}].name", f"{ob.name!r} is already the name of a part of the robot's scene; name the "
+                                         "obstacle otherwise")
 
 
 def _coordinates(sc: Scenario, fail: _Fail) -> None:
@@ -132,21 +161,91 @@ def _speeds(sc: Scenario, limits: RobotLimits, fail: _Fail) -> None:
                                  "smaller gains")
 
 
-def minimum_guard_margin(geometry: ArmGeometry, limits: RobotLimits, P_min: float, ctrl_dt: float,
-                         kappa: float) -> float:
-    """The smallest guard margin [m] the guard's derivation (mmsim.control.safety_filter) allows.
+class MarginTerms(NamedTuple):
+    """What the guard's margin must cover [m] (docs/paper.md, section 6); `total` is the loader's minimum."""
 
-    The barrier holds at each tick's start; over the tick [ctrl_dt s] the held rate of joint 3 changes
-    |e|^2 by at most |d2(P^2)/dq3^2| q3_dot^2 dt^2 / 2 = a2 L q3_dot_max^2 dt^2 (L = hypot(a3, d4)), which
-    at the inner bound is a2 L q3_dot_max^2 dt^2 / (2 P_min) of distance; and joint 3's servo keeps the
-    previous rate for about its time constant tau3 after the command changes, by at most kappa dt of its
-    speed limit near the shell: |P'|max kappa dt q3_dot_max tau3 more, |P'|max = a2 L / P_min.
+    sampling: float  # the held rate of joint 3 bends P over one control period
+    lag: float  # joint 3's servo reaches a new command only after about its time constant
+    load: float  # a load that starts or stops is measured one period late; a sudden stop of the base
+
+    @property
+    def total(self) -> float:
+        return self.sampling + self.lag + self.load
+
+
+class Load(NamedTuple):
+    """A force that starts and stops on a body: a scenario's push (or any load of known size)."""
+
+    body: str  # `base` or `link1`..`link6`
+    force_N: float  # its magnitude [N]
+    start: float  # [s]
+    end: float  # [s]
+
+
+def guard_margin_terms(geometry: ArmGeometry, limits: RobotLimits, P_min: float, ctrl_dt: float, kappa: float,
+                       loads: Iterable[Load] = (), base_can_hit: bool = False) -> MarginTerms:
+    """The smallest guard margin's terms [m] (mmsim.control.safety_filter's derivation, docs/paper.md section 6).
+
+    The distance P depends on joint 3 alone, |dP/dq3| <= a2 L / P_min =: P'max (L = hypot(a3, d4)), so each
+    term is a drift of joint 3 the barrier, evaluated at the start of each control period [dt s], does not
+    see coming:
+    - sampling: over the period the held rate of joint 3 changes |e|^2 by at most a2 L q3_dot_max^2 dt^2, at
+      the inner bound a2 L q3_dot_max^2 dt^2 / (2 P_min) of distance;
+    - lag: joint 3's servo keeps the previous rate for about its time constant tau3 after the command
+      changes, by at most kappa dt of its speed limit near the shell: P'max kappa dt q3_dot_max tau3;
+    - load: the barrier meets a persisting load by the servo's error it measured over the last period, so
+      only a change of load is unseen: a step d_tau on joint 3 drifts it by d_tau (dt + tau3) / kv3 before it
+      is met (a period unmeasured, then the servo's own lag). The steps: each push's share of joint 3 at the
+      instants pushes start or stop (|F| times its body's lever about j3, plus the base's acceleration
+      |F| / m times j3's coupling to it), a stop of the base at its servo's force limit (a hold) at any
+      time; and the impulse j1 and j2 pass on when a push loads them, |M3j| |F| r_j / (kv_j kv3). With
+      base_can_hit (the scenario has obstacles), the base may also lose its whole speed at once on contact:
+      j3's coupling times v_max / kv3. A load beyond a joint's torque limit is counted at the limit: the
+      joint gives way, and no margin would hold the workspace against it (README, the guarantee's limits).
+    Without `limits.servos` (constants given by hand) the load term is 0.
     """
     L = math.hypot(geometry.a3, geometry.d4)
     qd3 = limits.q_dot_max[2]
+    slope = geometry.a2 * L / P_min  # P'max [m/rad]
+    tau3 = limits.servo_time_constant_s[2]
     sampling = geometry.a2 * L * qd3 * qd3 * ctrl_dt * ctrl_dt / (2.0 * P_min)
-    lag = geometry.a2 * L / P_min * kappa * ctrl_dt * qd3 * limits.servo_time_constant_s[2]
-    return sampling + lag
+    lag = slope * kappa * ctrl_dt * qd3 * tau3
+    sv = limits.servos
+    if sv is None:
+        return MarginTerms(sampling, lag, 0.0)
+    kv1, kv2, kv3 = sv.kv[:3]
+    coupling = sv.base_coupling_kg_m / sv.total_mass_kg  # j3's load per newton on the robot [N m / N]
+    steps: dict[float, list[float]] = {}  # instant -> [torque step on j3 [N m], impulse drift of j3 [rad]]
+    t1_max, t2_max, t3_max = sv.torque_max[:3]
+    for ld in loads:
+        r1, r2, r3 = sv.lever(ld.body)
+        # A load beyond a joint's torque limit is not resisted at all (no margin covers it): counted at the limit.
+        torque = min(t3_max, ld.force_N * (r3 + coupling))
+        impulse = (sv.arm_coupling_kg_m2[0] * min(t1_max, ld.force_N * r1) / kv1
+                   + sv.arm_coupling_kg_m2[1] * min(t2_max, ld.force_N * r2) / kv2) / kv3
+        for t in (ld.start, ld.end):
+            step = steps.setdefault(t, [0.0, 0.0])
+            step[0] += torque
+            step[1] += impulse
+    base_stop = sv.base_coupling_kg_m * math.sqrt(2.0) * sv.base_force_max_N / sv.total_mass_kg  # [N m]
+    worst = max((min(t3_max, torque) * (ctrl_dt + tau3) / kv3 + impulse for torque, impulse in steps.values()),
+                default=0.0)
+    drift = worst + base_stop * (ctrl_dt + tau3) / kv3  # [rad]
+    if base_can_hit:
+        drift += sv.base_coupling_kg_m * limits.v_max / kv3
+    return MarginTerms(sampling, lag, slope * drift)
+
+
+def minimum_guard_margin(geometry: ArmGeometry, limits: RobotLimits, P_min: float, ctrl_dt: float, kappa: float,
+                         loads: Iterable[Load] = (), base_can_hit: bool = False) -> float:
+    """The smallest guard margin [m] the guard's derivation allows (the sum of `guard_margin_terms`)."""
+    return guard_margin_terms(geometry, limits, P_min, ctrl_dt, kappa, loads, base_can_hit).total
+
+
+def scenario_loads(sc: Scenario) -> tuple[Load, ...]:
+    """The scenario's pushes as loads."""
+    return tuple(Load(d.body, math.sqrt(sum(f * f for f in d.force)), d.start, d.end)
+                 for d in sc.disturbances if isinstance(d, Push))
 
 
 def _guard(sc: Scenario, geom: ArmGeometry, limits: RobotLimits, fail: _Fail) -> None:
@@ -154,10 +253,11 @@ def _guard(sc: Scenario, geom: ArmGeometry, limits: RobotLimits, fail: _Fail) ->
     if gd.kappa * dt >= 1.0:
         fail("guard.kappa", f"kappa * rates.ctrl_dt must be < 1 for the sampled barrier, got {gd.kappa} * {dt} = "
                             f"{gd.kappa * dt:.3g}")
-    low = minimum_guard_margin(geom, limits, ws.P_min, dt, gd.kappa)
-    if gd.margin < low:
-        fail("guard.margin", f"{gd.margin} m is below {low:.2g} m, what sampling at rates.ctrl_dt = {dt} s and the "
-                             "servos' lag need (docs/paper.md, section 6)")
+    terms = guard_margin_terms(geom, limits, ws.P_min, dt, gd.kappa, scenario_loads(sc), bool(sc.obstacles))
+    if gd.margin < terms.total:
+        fail("guard.margin", f"{gd.margin} m is below {terms.total:.2g} m, what sampling at rates.ctrl_dt = {dt} s "
+                             f"({terms.sampling:.2g} m), the servos' lag ({terms.lag:.2g} m) and the loads the "
+                             f"scenario can put on joint 3 ({terms.load:.2g} m) need (docs/paper.md, section 6)")
     half = 0.5 * (ws.P_max - ws.P_min)
     if gd.margin >= half:
         fail("guard.margin", f"{gd.margin} m leaves no workspace: it must be below half of [P_min, P_max], {half:.3g} m")
@@ -170,13 +270,40 @@ def _guard(sc: Scenario, geom: ArmGeometry, limits: RobotLimits, fail: _Fail) ->
         worst = float(z[np.argmax(np.abs(dz))])
         fail("guard.margin", f"with the guard's margin the wrist cannot reach the path's height {worst:.3f} m "
                              f"(the guard keeps [{P_in:.3f}, {P_out:.3f}] m outside a cylinder of {r_cyl:.3f} m)")
-    R_d = gd.R_d if gd.R_d is not None else 0.5 * (sc.gains.R_min + sc.gains.R_max)
+    R_d = gd.separation(sc.gains)
     bad = np.flatnonzero((R_d < lo) | (R_d > hi))
     if bad.size:
         i = int(bad[0])
         key = "guard.R_d" if gd.R_d is not None else "guard.margin"
         fail(key, f"the separation R_d = {R_d:.3f} m is outside the guard's projected bounds [{lo[i]:.3f}, "
                   f"{hi[i]:.3f}] m at path height {z[i]:.3f} m: the gripper reference would wait there for good")
+    # On the move the base trails its reference by its steady lag (eq. 12's equilibrium at the gripper
+    # reference's speed), so the gripper reference runs about R_d + lag from the shoulder: the governor would
+    # hold it back (the run creeping along) if that is beyond the guard's reach.
+    lag = steady_base_lag(sc.gains)
+    far = np.flatnonzero(R_d + lag > hi)
+    if far.size:
+        i = int(far[0])
+        key = "guard.R_d" if gd.R_d is not None else "gains.R_max"
+        fail(key, f"the base keeps R_d = {R_d:.3f} m from the gripper reference and trails its own reference by "
+                  f"{lag:.3f} m on the move (gamma rho_B = v_A0 c_B e^(-alpha_B rho_B)), which puts the gripper "
+                  f"reference {R_d + lag:.3f} m from the shoulder, beyond the guard's reach {hi[i]:.3f} m at path "
+                  f"height {z[i]:.3f} m: the reference would creep; lower the band (or guard.R_d)")
+
+
+def steady_base_lag(gains) -> float:
+    """rho_B [m] where gamma rho_B = v_A0 c_B e^(-alpha_B rho_B): the base's steady distance behind its reference
+    while that moves at the gripper reference's speed v_A0 (eq. 12's equilibrium; with v_A0 = v_B0 and the
+    paper's c_B it is v_B0 / gamma). Solved by bisection on [0, v_A0 c_B / gamma]."""
+    c_B = gains.c_B_value
+    lo, hi = 0.0, gains.v_A0 * c_B / gains.gamma
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if gains.gamma * mid < gains.v_A0 * c_B * math.exp(-gains.alpha_B * mid):
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 def _start(sc: Scenario, geom: ArmGeometry, fail: _Fail) -> None:

@@ -25,28 +25,49 @@ from mmsim.scenario.types import (ActuatorWeakness, BaseHold, Disturbance, Gains
                                   Push, Rates, Scenario, Start, Sweep, Workspace)
 
 MAX_SIM_DT_S = 0.005  # [s] larger physics steps are not stable with this model
+MIN_SIM_DT_S = 1e-5  # [s] smaller steps gain nothing for this model and cost without end
+MAX_STEPS_PER_TICK = 10_000  # physics steps in one control period
+MAX_CTRL_DT_S = 1.0  # [s] a control period beyond a second is not closed-loop control of this robot
 DT_REL_TOL = 1e-9  # ctrl_dt / sim_dt must be within this (relative) of an integer
 MIN_HORIZONTAL_SPEED = 1e-6  # the paper's virtual vehicle divides by |(p', q')|
 # [s] simulated time is a double with sim_dt resolution; beyond this the step would lose digits.
 MAX_DURATION_S = 1e8
+MAX_SEED = 2**63 - 1
+MAX_EXPONENT = 700.0  # e^x overflows a double beyond about 709.8
+MAX_CALIBRATION = 1e6  # c_A, c_B: the paper's are near 1 (e^(alpha v / gain))
+MAX_PHI = 10.0  # the guard's separation law moves the base reference at most phi_max times v_B0
+MAX_FORCE_N = 1e4  # [N] a push: far beyond every actuator's force limit, within what the physics integrates
+MAX_SIGMA_XY_M = 1e3  # [m] odometry noise
+MAX_SIGMA_YAW_DEG = 360.0
+MAX_PATH_LENGTH_M = 2000.0  # [m] about half an hour at the base's speed limit; the path is sampled every 1 cm
+# The key that sets a path's length, by type (to name in an error).
+_LENGTH_KEY = {"line": "end", "arc": "sweep_deg", "circle": "radius", "sine": "length", "figure_eight": "laps",
+               "spline": "waypoints", "polyline": "waypoints"}
 
 
 def _rates(t: Table) -> Rates:
-    rates = numbers(t, Rates)
-    if rates.sim_dt > MAX_SIM_DT_S:
-        t.fail("sim_dt", f"must be <= {MAX_SIM_DT_S} s for a stable simulation, got {rates.sim_dt} s")
+    rates = numbers(t, Rates, at_least={"sim_dt": MIN_SIM_DT_S},
+                    at_most={"sim_dt": MAX_SIM_DT_S, "ctrl_dt": MAX_CTRL_DT_S, "log_dt": MAX_DURATION_S})
+    if "log_dt" not in t.data:  # the default, but never below the control period it logs
+        rates = dataclasses.replace(rates, log_dt=max(Rates.log_dt, rates.ctrl_dt))
     steps = round(rates.ctrl_dt / rates.sim_dt)
     if steps < 1 or abs(steps * rates.sim_dt - rates.ctrl_dt) > DT_REL_TOL * rates.ctrl_dt:
         t.fail("ctrl_dt", f"must be a whole multiple of rates.sim_dt = {rates.sim_dt} s, got {rates.ctrl_dt} s")
+    if steps > MAX_STEPS_PER_TICK:
+        t.fail("ctrl_dt", f"is {steps} physics steps of rates.sim_dt = {rates.sim_dt} s; at most {MAX_STEPS_PER_TICK}")
     if rates.log_dt < rates.ctrl_dt:
         t.fail("log_dt", f"must be >= rates.ctrl_dt = {rates.ctrl_dt} s, got {rates.log_dt} s")
     return rates
 
 
 def _gains(t: Table, rates: Rates) -> Gains:
-    gains = numbers(t, Gains, nonnegative={"coordination_width"})
+    gains = numbers(t, Gains, nonnegative={"coordination_width"},
+                    at_most={"mu_B": MAX_EXPONENT, "c_A": MAX_CALIBRATION, "c_B": MAX_CALIBRATION})
     if gains.R_min >= gains.R_max:
         t.fail("R_min", f"must be < gains.R_max = {gains.R_max} m, got {gains.R_min} m")
+    if gains.mu_A * gains.R_min > MAX_EXPONENT:  # S_AB = 1 - sgn(...) e^(mu_A (R_min - rho_r)), rho_r >= 0
+        t.fail("mu_A", f"mu_A * gains.R_min must be <= {MAX_EXPONENT:g} (S_AB's exponential), got {gains.mu_A} * "
+                       f"{gains.R_min} = {gains.mu_A * gains.R_min:.4g}")
     for key in ("k_A", "k_B"):
         k = getattr(gains, key)
         if k * rates.ctrl_dt >= 1.0:
@@ -63,7 +84,8 @@ def _workspace(t: Table) -> Workspace:
 
 
 def _guard(t: Table, gains: Gains) -> Guard:
-    guard = numbers(t, Guard, nonnegative={"margin", "joint_limit_margin"})
+    guard = numbers(t, Guard, nonnegative={"margin", "joint_limit_margin"},
+                    at_most={"phi_max": MAX_PHI, "joint_limit_margin": math.pi})
     if guard.R_d is not None and not gains.R_min < guard.R_d < gains.R_max:
         t.fail("R_d", f"must lie in (gains.R_min, gains.R_max) = ({gains.R_min}, {gains.R_max}) m, "
                       f"got {guard.R_d} m")
@@ -75,23 +97,23 @@ def _guard(t: Table, gains: Gains) -> Guard:
 
 def _circle(t: Table) -> Arc:
     sweep = -2.0 * math.pi if t.flag("clockwise", False) else 2.0 * math.pi
-    return Arc(t.vec("center", 2), t.num("radius"), math.radians(t.num("start_angle_deg", 0.0)), sweep, t.num("z"))
+    return Arc(t.vec("center", 2), t.num("radius"), t.angle("start_angle_deg", 0.0), sweep, t.num("z"))
 
 
 # type -> (its keys besides `type`, builder)
 _PATHS: dict[str, tuple[tuple[str, ...], Callable[[Table], Path]]] = {
     "line": (("start", "end"), lambda t: Line(t.vec("start", 3), t.vec("end", 3))),
     "arc": (("center", "radius", "start_angle_deg", "sweep_deg", "z", "z_end"),
-            lambda t: Arc(t.vec("center", 2), t.num("radius"), math.radians(t.num("start_angle_deg")),
+            lambda t: Arc(t.vec("center", 2), t.num("radius"), t.angle("start_angle_deg"),
                           math.radians(t.num("sweep_deg")), t.num("z"), t.num("z_end", None))),
     "circle": (("center", "radius", "z", "start_angle_deg", "clockwise"), _circle),
     "sine": (("start", "heading_deg", "length", "amplitude", "wavelength", "z"),
-             lambda t: Sine(t.vec("start", 2), math.radians(t.num("heading_deg")), t.num("length"),
+             lambda t: Sine(t.vec("start", 2), t.angle("heading_deg"), t.num("length"),
                             t.num("amplitude"), t.num("wavelength"), t.num("z"))),
     "figure_eight": (("center", "half_width", "half_height", "z", "heading_deg", "start_angle_deg", "laps"),
                      lambda t: FigureEight(t.vec("center", 2), t.num("half_width"), t.num("half_height"),
-                                           t.num("z"), math.radians(t.num("heading_deg", 0.0)),
-                                           math.radians(t.num("start_angle_deg", 0.0)), t.num("laps", 1.0))),
+                                           t.num("z"), t.angle("heading_deg", 0.0),
+                                           t.angle("start_angle_deg", 0.0), t.num("laps", 1.0))),
     "spline": (("waypoints",), lambda t: Spline(t.points("waypoints", 3))),
     "polyline": (("waypoints", "corner_radius"),
                  lambda t: Polyline(t.points("waypoints", 3), t.num("corner_radius"))),
@@ -115,15 +137,24 @@ def _path(t: Table) -> Path:
     if path.min_horizontal_speed() <= MIN_HORIZONTAL_SPEED:
         raise ScenarioError(t.source, t.prefix, "the path's horizontal speed |(dx/ds, dy/ds)| vanishes somewhere; "
                             "the virtual vehicle needs it > 0")
+    length = _length(path)
+    if not length <= MAX_PATH_LENGTH_M:
+        t.fail(_LENGTH_KEY[kind], f"makes the path {length:.4g} m long; at most {MAX_PATH_LENGTH_M:g} m")
     return path
+
+
+def _length(path: Path) -> float:
+    """The path's 3-D length [m]: s_end times the largest speed |dr/ds| of 2001 samples (exact where the
+    speed is constant: lines, arcs, fillets)."""
+    return path.s_end * path.max_speed()
 
 
 # --- start, disturbances, obstacles ---------------------------------------------------------------
 
 
 def _pose(v: tuple[float, float, float]) -> tuple[float, float, float]:
-    """(x, y, yaw_deg) -> (x, y, yaw_rad)."""
-    return (v[0], v[1], math.radians(v[2]))
+    """(x, y, yaw_deg) -> (x, y, yaw_rad), the yaw as the same direction in (-pi, pi]."""
+    return (v[0], v[1], math.radians(math.remainder(v[2], 360.0)))
 
 
 def _start(t: Table, path: Path) -> Start:
@@ -139,10 +170,11 @@ def _start(t: Table, path: Path) -> Start:
 _DISTURBANCE_KEYS: dict[str, tuple[tuple[str, ...], Callable]] = {
     BaseHold.kind: ((), lambda t, w: BaseHold(*w)),
     Push.kind: (("body", "force"),
-                lambda t, w: Push(*w, body=t.choice("body", ("base",) + ARM_BODIES), force=t.vec("force", 3))),
+                lambda t, w: Push(*w, body=t.choice("body", ("base",) + ARM_BODIES), force=_force(t))),
     OdometryNoise.kind: (("sigma_xy", "sigma_yaw_deg", "bias"),
-                         lambda t, w: OdometryNoise(*w, sigma_xy=t.num("sigma_xy", 0.0, ge=0.0),
-                                                    sigma_yaw=math.radians(t.num("sigma_yaw_deg", 0.0, ge=0.0)),
+                         lambda t, w: OdometryNoise(*w, sigma_xy=t.num("sigma_xy", 0.0, ge=0.0, le=MAX_SIGMA_XY_M),
+                                                    sigma_yaw=math.radians(t.num("sigma_yaw_deg", 0.0, ge=0.0,
+                                                                                 le=MAX_SIGMA_YAW_DEG)),
                                                     bias=_pose(t.vec("bias", 3, (0.0, 0.0, 0.0))))),
     ActuatorWeakness.kind: (("joint", "fraction"),
                             lambda t, w: ActuatorWeakness(*w, joint=t.choice("joint", ("base",) + ARM_JOINTS),
@@ -150,8 +182,17 @@ _DISTURBANCE_KEYS: dict[str, tuple[tuple[str, ...], Callable]] = {
 }
 
 
+def _force(t: Table) -> tuple[float, float, float]:
+    force = t.vec("force", 3)
+    magnitude = math.sqrt(sum(f * f for f in force))
+    if magnitude > MAX_FORCE_N:
+        t.fail("force", f"is {magnitude:.4g} N; at most {MAX_FORCE_N:g} N (far beyond what any of the robot's "
+                        "actuators resists)")
+    return force
+
+
 def _window(t: Table, start_default: object = REQUIRED, end_default: object = REQUIRED) -> tuple[float, float]:
-    start, end = t.num("start", start_default, ge=0.0), t.num("end", end_default)
+    start, end = t.num("start", start_default, ge=0.0, le=MAX_DURATION_S), t.num("end", end_default)
     if end <= start:
         t.fail("end", f"must be > start = {start} s, got {end} s")
     return start, end
@@ -177,7 +218,7 @@ def _obstacles(tables: list[Table]) -> tuple[Obstacle, ...]:
         seen[name] = t.prefix
         start, end = _window(t, 0.0, math.inf)
         out.append(Obstacle(name=name, pos=t.vec("center", 3), size=t.vec("half_size", 3, gt=0.0),
-                            yaw=math.radians(t.num("yaw_deg", 0.0)), start=start, end=end))
+                            yaw=t.angle("yaw_deg", 0.0), start=start, end=end))
     return tuple(out)
 
 
@@ -206,7 +247,7 @@ def parse_scenario(text: str, source: str) -> Scenario:
     """A Scenario from TOML text, schema checks only; source names the file in messages and Scenario.source."""
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
+    except ValueError as e:  # TOMLDecodeError, and an integer of more digits than Python converts
         raise ScenarioError(source, "", f"invalid TOML: {' '.join(str(e).split())}") from None
     top = Table(source, "", data, _TOP_KEYS)
     d = {f.name: f.default for f in dataclasses.fields(Scenario)}
@@ -216,7 +257,7 @@ def parse_scenario(text: str, source: str) -> Scenario:
     return Scenario(
         name=top.text("name", FilePath(source).stem), source=source, path=path,
         duration=top.num("duration", d["duration"], gt=0.0, le=MAX_DURATION_S),
-        seed=top.integer("seed", d["seed"], ge=0), description=top.text("description", ""),
+        seed=top.integer("seed", d["seed"], ge=0, le=MAX_SEED), description=top.text("description", ""),
         start=_start(top.sub("start", ("base", "arm_deg", "base_reference", "s_A")), path),
         gains=gains, workspace=_workspace(top.sub("workspace", None)), rates=rates,
         guard=_guard(top.sub("guard", None), gains),
@@ -256,17 +297,17 @@ def load_scenario(path: str | os.PathLike, robot=None) -> Scenario:
     """Read, parse and check a scenario file, or a shipped scenario by name, against the robot (default: the
     shipped model's).
 
-    robot: anything with `geometry` and `limits` (a `mmsim.model.robot.Robot`). Every problem raises
-    ScenarioError naming the file and the field.
+    robot: anything with `geometry`, `limits` and `geom_names` (a `mmsim.model.robot.Robot`). Every problem
+    raises ScenarioError naming the file and the field.
     """
-    from mmsim.scenario.feasibility import check_scenario
+    from mmsim.scenario.feasibility import ensure_checked
 
     scenario = read_scenario(path)
     if robot is None:
         from mmsim.model.robot import shipped_robot
 
         robot = shipped_robot()
-    check_scenario(scenario, robot.geometry, robot.limits)
+    ensure_checked(scenario, robot)
     return scenario
 
 
@@ -279,7 +320,7 @@ def with_overrides(scenario: Scenario, duration: float | None = None, seed: int 
                                 f"override must be in (0, {MAX_DURATION_S:g}] s, got {duration}")
         changes["duration"] = float(duration)
     if seed is not None:
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ScenarioError(scenario.source, "seed", f"override must be an integer >= 0, got {seed!r}")
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+            raise ScenarioError(scenario.source, "seed", f"override must be an integer in [0, {MAX_SEED}], got {seed!r}")
         changes["seed"] = seed
     return dataclasses.replace(scenario, **changes)

@@ -29,6 +29,19 @@ def _got(value: object) -> str:
     return f"{_type_name(value)} {shown}" if not isinstance(value, (dict, list)) else _type_name(value)
 
 
+def suggestion(key: str, allowed: Iterable[str]) -> str | None:
+    """The allowed key `key` most likely meant: the same letters in another case first (`v_a0` is `v_A0`, not
+    `v_B0`), else the closest spelling, compared without case."""
+    by_folded: dict[str, str] = {}
+    for name in allowed:
+        by_folded.setdefault(name.casefold(), name)
+    folded = key.casefold()
+    if folded in by_folded:
+        return by_folded[folded]
+    close = difflib.get_close_matches(folded, list(by_folded), n=1, cutoff=0.6)
+    return by_folded[close[0]] if close else None
+
+
 class Table:
     """One TOML table being read: typed getters that raise ScenarioError naming the dotted field."""
 
@@ -45,8 +58,8 @@ class Table:
         allowed = sorted(keys)
         for key in self.data:
             if key not in allowed:
-                close = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
-                hint = f"did you mean {close[0]!r}? " if close else ""
+                close = suggestion(key, allowed)
+                hint = f"did you mean {close!r}? " if close else ""
                 self.fail(key, f"unknown key; {hint}allowed keys here: {', '.join(allowed)}")
 
     def field(self, key: str) -> str:
@@ -67,7 +80,10 @@ class Table:
         """A finite int or float (not a bool) within bounds {gt|ge|lt|le: limit}."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.fail(key, f"must be a number, got {_got(value)}")
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:  # an integer beyond a double's range
+            self.fail(key, f"must be a number within +-1.8e308, got an integer of {len(str(abs(value)))} digits")
         if not math.isfinite(x):
             self.fail(key, f"must be finite, got {x}")
         for op, limit in bounds.items():
@@ -79,6 +95,11 @@ class Table:
     def num(self, key: str, default: object = REQUIRED, **bounds: float) -> float | None:
         """A number within bounds (keywords gt, ge, lt, le); the default (may be None) if absent."""
         return default if self._absent(key, default) else self._number(key, self.data[key], bounds)
+
+    def angle(self, key: str, default: object = REQUIRED) -> float | None:
+        """An angle in degrees, as radians of the same direction in (-pi, pi] (a yaw of 1e12 degrees is a yaw)."""
+        deg = self.num(key, default)
+        return None if deg is None else math.radians(math.remainder(deg, 360.0))
 
     def vec(self, key: str, n: int, default: object = REQUIRED, **bounds: float) -> tuple | None:
         """An array of exactly n numbers, each within bounds (as `num`)."""
@@ -107,10 +128,13 @@ class Table:
             self.fail(key, f"must be an array of [x, y, z] points, got {_type_name(value)}")
         return tuple(self._vector(f"{key}[{i}]", p, n, {}) for i, p in enumerate(value))
 
-    def integer(self, key: str, default: object = REQUIRED, ge: int = 0) -> int:
+    def integer(self, key: str, default: object = REQUIRED, ge: int = 0, le: int | None = None) -> int:
         value = self._typed(key, default, int, "an integer")
         if value < ge:
             self.fail(key, f"must be >= {ge}, got {value}")
+        if le is not None and value > le:
+            self.fail(key, f"must be <= {le}, got an integer of {len(str(value))} digits" if value > 10**30
+                      else f"must be <= {le}, got {value}")
         return value
 
     def text(self, key: str, default: object = REQUIRED) -> str:
@@ -144,9 +168,16 @@ class Table:
 _T = TypeVar("_T")
 
 
-def numbers(t: Table, cls: type[_T], nonnegative: Iterable[str] = ()) -> _T:
-    """cls(**keys of t): every field a number > 0, or >= 0 for those in nonnegative."""
+def numbers(t: Table, cls: type[_T], nonnegative: Iterable[str] = (), at_most: dict[str, float] | None = None,
+            at_least: dict[str, float] | None = None) -> _T:
+    """cls(**keys of t): every field a number > 0, or >= 0 for those in nonnegative; at_most / at_least give
+    fields an upper / lower bound (>= replaces the > 0)."""
     defaults = {f.name: f.default for f in dataclasses.fields(cls)}
     t.allow(defaults)
-    return cls(**{k: t.num(k, d, **({"ge": 0.0} if k in nonnegative else {"gt": 0.0}))
-                  for k, d in defaults.items()})
+    at_most, at_least = at_most or {}, at_least or {}
+
+    def bounds(k: str) -> dict[str, float]:
+        b = {"ge": at_least[k]} if k in at_least else ({"ge": 0.0} if k in nonnegative else {"gt": 0.0})
+        return {**b, "le": at_most[k]} if k in at_most else b
+
+    return cls(**{k: t.num(k, d, **bounds(k)) for k, d in defaults.items()})

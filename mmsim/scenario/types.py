@@ -97,6 +97,10 @@ class Guard:
     phi_max: float = 1.5
     joint_limit_margin: float = 0.1  # [rad] the arm slows within this of a joint limit
 
+    def separation(self, gains: Gains) -> float:
+        """The separation R_d [m] the base reference regulates to: R_d, or the band's centre when not set."""
+        return self.R_d if self.R_d is not None else 0.5 * (gains.R_min + gains.R_max)
+
 
 @dataclasses.dataclass(frozen=True)
 class BaseHold:

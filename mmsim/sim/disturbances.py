@@ -105,6 +105,18 @@ class DisturbanceSchedule:
                 data.xfrc_applied[body, :3] += force if on else -force
                 self._pushing[k] = on
 
+    def blocking_contacts(self, data: mujoco.MjData, base_body: int) -> tuple[tuple[str, str], ...]:
+        """(`base` or `arm`, obstacle name) for each obstacle the robot touches in data's contacts."""
+        m, found = self.model, []
+        for k in range(data.ncon):
+            g1, g2 = int(data.contact.geom1[k]), int(data.contact.geom2[k])
+            for ob, other in ((g1, g2), (g2, g1)):
+                if ob in self.obstacle_geoms:
+                    touch = ("base" if m.geom_bodyid[other] == base_body else "arm", self.obstacle_geoms[ob])
+                    if touch not in found:
+                        found.append(touch)
+        return tuple(found)
+
     def _show(self, k: int, on: bool) -> None:
         gid = self.obstacles[k][2]
         m = self.model

@@ -4,7 +4,8 @@
   peak is not two copies) and the array is trimmed to its length at the end.
 - `StepStats`: the per-physics-step workspace check. The runner writes the sensor's vector (wrist minus
   shoulder, base axes) of every step into a block; each full block is reduced exactly, in float64 (the
-  violation count, the first violation, the extremes), and stored as float32 distances.
+  violation count, the first violation, the extremes), and stored as float32 distances. A step whose
+  distance is NaN (a state that is not finite) is a violation; the extremes are over the steps with a distance.
 """
 
 from __future__ import annotations
@@ -60,10 +61,6 @@ class StepStats:
         if self.fill + k > self.block.shape[0]:
             self.reduce()
 
-    def rollback(self, k: int) -> None:
-        """Forget the last k rows written (a diverged control period)."""
-        self.fill = max(0, self.fill - k)
-
     def reduce(self) -> None:
         rel = self.block[:self.fill]
         P = np.sqrt(np.einsum("ij,ij->i", rel, rel))
@@ -75,16 +72,19 @@ class StepStats:
                 i = int(np.argmax(bad))
                 self.first_violation = (self.steps + i, float(P[i]))
             self.violations += n_bad
-            self.min_distance = min(self.min_distance, float(np.min(P)))
-            self.max_distance = max(self.max_distance, float(np.max(P)))
-            self.min_horizontal = min(self.min_horizontal, float(np.min(horizontal)))
+            # The extremes are over the steps that have a distance: fmin/fmax pass NaN by (a NaN is counted
+            # above, as a violation), where min(inf, nan) would keep inf and hide the block's extremes.
+            self.min_distance = float(np.fmin(self.min_distance, np.fmin.reduce(P)))
+            self.max_distance = float(np.fmax(self.max_distance, np.fmax.reduce(P)))
+            self.min_horizontal = float(np.fmin(self.min_horizontal, np.fmin.reduce(horizontal)))
             self.distances.extend(np.column_stack([P, horizontal]))
         self.steps += P.size
         self.fill = 0
 
     @property
     def min_margin(self) -> float:
-        """Smallest distance to either bound [m] (negative when violated); NaN before any step."""
-        if self.steps == 0:
+        """Smallest distance to either bound [m] over the steps with a distance (negative when violated); NaN
+        before any step, or when no step had a distance."""
+        if self.steps == 0 or not math.isfinite(self.min_distance):
             return math.nan
         return min(self.min_distance - self.P_min, self.P_max - self.max_distance)

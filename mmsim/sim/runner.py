@@ -5,13 +5,15 @@ physics step the actual shoulder-wrist distance, from MuJoCo's own `wrist_from_s
 controller's belief), is checked against the scenario's workspace bounds [P_min, P_max]. The wrist's
 progress along the path is measured from its actual position too (`mmsim.paths.tracking`).
 
-    result = Runner(scenario).run()          # reset(), tick() until done, finish()
+    result = Runner(scenario).run()                 # assemble the parts, reset(), tick() until done, finish()
+    result = Runner.from_parts(parts).run()         # parts handed in (`mmsim.sim.assembly`)
 
 A run ends when its duration is over, 1 s after the wrist reached the path's end, when it stalls (no
 progress along the path for `stall_timeout` while no disturbance holds the robot back), when the physics
-diverges, or when it is interrupted (Ctrl-C, SIGTERM). Every `run()` starts from a clean state (the home
-keyframe, the start pose, the seed's random stream, the disturbance schedule), so running a Runner twice
-gives the same result twice.
+diverges or a command is not finite (`fault`), when the controller raises or answers with something that is
+not a command (`controller_error`), or when it is interrupted (Ctrl-C, SIGTERM). Every `run()` starts from a
+clean state (the home keyframe, the start pose, the seed's random stream, the disturbance schedule), so
+running a Runner twice gives the same result twice.
 """
 
 from __future__ import annotations
@@ -23,25 +25,22 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from mmsim.control.api import ControllerSetup, Observation
-from mmsim.control.registry import check_ik, controller_class, controller_name, make_ik
-from mmsim.errors import ScenarioError, SimulationFault
+from mmsim.control.api import Command, Observation, Tick
+from mmsim.errors import NonFiniteCommand, OutputError, SimulationFault
 from mmsim.model import workspace as wsp
-from mmsim.model.robot import Robot, load_scene
 from mmsim.model.spec import JOINTS
 from mmsim.output.frames import Frame, Recorder, RunContext
 from mmsim.output.result import Result
 from mmsim.paths.tracking import PathSamples, ProgressTracker, distance_to_path
-from mmsim.scenario.feasibility import check_scenario
 from mmsim.scenario.types import Scenario
-from mmsim.sim.disturbances import DisturbanceSchedule, add_obstacles
-from mmsim.sim.ending import Ending, stall_reason, verdict_of
+from mmsim.sim.assembly import RunParts, assemble
+from mmsim.sim.controller_calls import ControllerFailure, failure_of, malformed, not_finite
+from mmsim.sim.ending import PACE_WINDOW_S, Ending, StallState, stall_reason, verdict_of
 from mmsim.sim.records import GrowingRows, StepStats
 
 # After the wrist reaches the path's end, the run goes on this long for it to settle [s].
 SETTLE_AFTER_COMPLETION_S = 1.0
 PROGRESS_EVERY_TICKS = 50
-CONTACT_TOLERANCE_M = 1e-3  # an obstacle touching the robot this deep at the start is an overlap [m]
 _DIVERGED = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                                    mujoco.mjtWarning.mjWARN_BADQVEL))
 
@@ -49,49 +48,36 @@ _DIVERGED = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtW
 class Runner:
     """One closed-loop run of a scenario (see the module docstring).
 
-    controller: a name (`guarded`, `paper`, `printed`), a `MODULE:CLASS` reference or a `Controller`
-    subclass; ik: `analytic`, `mink` or `both`; recorder: a `mmsim.output.frames.Recorder` or None;
-    progress(t, duration) is called every 50 ticks; seed: overrides the scenario's.
-    Raises UsageError for a controller or IK that does not exist, ScenarioError for a scenario the robot
-    cannot run.
+    Runner(scenario, controller, ik, ...) assembles the parts (`mmsim.sim.assembly.assemble`) and is the
+    convenience over `Runner.from_parts(parts, ...)`. controller: a name (`guarded`, `paper`, `printed`), a
+    `MODULE:CLASS` reference or a `Controller` subclass; ik: `analytic`, `mink` or `both`; recorder: a
+    `mmsim.output.frames.Recorder` or None; progress(t, duration) is called every 50 ticks; seed: overrides
+    the scenario's. Raises UsageError for a controller or IK that does not exist, ScenarioError for a
+    scenario the robot cannot run. `parts` are the parts it was handed.
     """
 
     def __init__(self, scenario: Scenario, controller="guarded", ik: str = "analytic",
                  recorder: Recorder | None = None, progress: Callable[[float, float], None] | None = None,
                  seed: int | None = None):
-        self.ik_name = check_ik(ik)
-        controller_cls = controller_class(controller)
-        self.controller_name = controller_name(controller)
-        self.scenario, self.recorder, self.progress = scenario, recorder, progress
-        self.seed = scenario.seed if seed is None else seed
-        self.model = load_scene(lambda spec: add_obstacles(spec, scenario.obstacles))
-        self.model.opt.timestep = scenario.rates.sim_dt
-        self.robot = Robot.from_model(self.model)
-        check_scenario(scenario, self.robot.geometry, self.robot.limits)
-        self.data = mujoco.MjData(self.model)
-        self._check_start_contacts()
-        ik_strategy = make_ik(ik, self.model, self.robot, scenario.rates.ctrl_dt)
-        self.setup = ControllerSetup(scenario, self.robot.geometry, self.robot.limits, ik_strategy)
-        self.controller = controller_cls(self.setup)
-        self.disturbances = DisturbanceSchedule(scenario, self.robot)
-        self.shell = wsp.dextrous_shell(self.robot.geometry)
-        self.samples = PathSamples(scenario.path)
-        self.tracker = ProgressTracker(self.samples, scenario.on_path_tolerance, scenario.start.s_A,
-                                       scenario.completion_tolerance)
+        self._take(assemble(scenario, controller, ik), recorder, progress, seed)
 
-    def _check_start_contacts(self) -> None:
-        """An obstacle there at t = 0 must not overlap the robot at its start pose (ScenarioError)."""
-        sc, d = self.scenario, self.data
-        self.robot.reset(d, sc.start.base_pose, sc.start.arm_q)
-        present = {self.model.geom(ob.name).id: i for i, ob in enumerate(sc.obstacles) if ob.start <= 0.0}
-        for k in range(d.ncon):
-            g1, g2, depth = int(d.contact.geom1[k]), int(d.contact.geom2[k]), -float(d.contact.dist[k])
-            for ob, other in ((g1, g2), (g2, g1)):
-                if ob in present and depth > CONTACT_TOLERANCE_M:
-                    body = self.model.body(self.model.geom_bodyid[other]).name
-                    raise ScenarioError(sc.source or f"scenario {sc.name!r}", f"obstacles[{present[ob]}]",
-                                        f"overlaps the robot's {body} by {1000 * depth:.0f} mm at the start pose; "
-                                        "move it, or the start, or let it appear later (start > 0)")
+    @classmethod
+    def from_parts(cls, parts: RunParts, recorder: Recorder | None = None,
+                   progress: Callable[[float, float], None] | None = None, seed: int | None = None) -> "Runner":
+        """A runner of the parts handed in (see `mmsim.sim.assembly`)."""
+        runner = cls.__new__(cls)
+        runner._take(parts, recorder, progress, seed)
+        return runner
+
+    def _take(self, parts: RunParts, recorder, progress, seed) -> None:
+        self.parts = parts
+        sc = self.scenario = parts.scenario
+        self.controller_name, self.ik_name = parts.controller_name, parts.ik_name
+        self.recorder, self.progress = recorder, progress
+        self.seed = sc.seed if seed is None else seed
+        self.shell = wsp.dextrous_shell(parts.robot.geometry)
+        self.samples = PathSamples(sc.path)
+        self.tracker = ProgressTracker(self.samples, sc.on_path_tolerance, sc.start.s_A, sc.completion_tolerance)
 
     # ------------------------------------------------------------------------------------------
     def run(self, duration: float | None = None) -> Result:
@@ -103,9 +89,12 @@ class Runner:
             while self.tick():
                 pass
         except KeyboardInterrupt:
-            self._ending.interrupted_at = self.data.time
+            self._ending.interrupted_at = self.parts.data.time
         except BaseException:
-            self._end_recording()  # keep what was recorded so far
+            try:
+                self._end_recording()  # keep what was recorded so far
+            except OutputError:
+                pass  # the exception on its way out says more
             raise
         finally:
             mujoco.set_mju_user_warning(previous)
@@ -113,24 +102,24 @@ class Runner:
 
     def reset(self, duration: float | None = None) -> None:
         """Put the simulation, the disturbances, the controller and the records at the start of a run."""
-        sc, rb, d = self.scenario, self.robot, self.data
+        sc, p = self.scenario, self.parts
+        rb, d = p.robot, p.data
         self.duration = sc.duration if duration is None else duration
         self._n_ticks = round(self.duration / sc.rates.ctrl_dt)
         rb.reset(d, sc.start.base_pose, sc.start.arm_q)
-        self.disturbances.reset(np.random.default_rng(self.seed), d)
+        p.disturbances.reset(np.random.default_rng(self.seed), d)
         self.tracker.reset(sc.start.s_A)
+        self._ending = Ending(controller_error=p.controller_failure)
         self._base_meas = np.zeros(3)
         self._qadr_base, self._qadr_arm = _as_slice(rb.qpos_adr[:3]), _as_slice(rb.qpos_adr[3:])
-        self.controller.reset(self._observe(d.time))
-        self.telemetry_fields = tuple(self.controller.telemetry_fields)
+        self.telemetry_fields = self._start_controller(d.time)
         n_fields = len(self.telemetry_fields)
         self._tick_f64 = GrowingRows(7)  # t, actual base pose (3), actual wrist (3)
         self._tick_f32 = GrowingRows(9 + n_fields, np.float32)  # actuator commands, telemetry
         self._steps = StepStats(sc.workspace.P_min, sc.workspace.P_max)
         self._clipped = [0] * 9
-        self._has_holds = bool(self.disturbances.hold_windows)
+        self._has_holds = bool(p.disturbances.hold_windows)
         self._path_end = tuple(self.samples.points[-1].tolist())
-        self._ending = Ending()
         self._last_hold = -math.inf
         self._n_sub = sc.rates.steps_per_tick
         self._ctrl_lo, self._ctrl_hi = rb.ctrl_min.tolist(), rb.ctrl_max.tolist()
@@ -141,39 +130,102 @@ class Runner:
         self._warnings = d.warning.number  # a view of MuJoCo's warning counters
         self._mujoco_messages: list[str] = []
         self._ticks = 0
+        self._progress_history: list[tuple[float, float]] = []  # (t [s], fraction) every PROGRESS_EVERY_TICKS
         self._wall0 = time.perf_counter()
         self._frames = None
         if self.recorder is not None:
             self._frames = (d.qpos, d.xpos[1:], d.xquat[1:], d.xpos[rb.base_body])
-            self.recorder.begin(RunContext(sc, self.controller_name, self.ik_name, self.seed, self.model,
+            self.recorder.begin(RunContext(sc, self.controller_name, self.ik_name, self.seed, p.model,
                                            self.telemetry_fields, self.shell,
                                            wsp.shoulder_singularity_radius(rb.geometry), rb.site_shoulder, rb.base_body,
                                            float(d.xpos[rb.base_body][2]), sc.rates))
 
+    def _start_controller(self, t: float) -> tuple[str, ...]:
+        """Reset the controller and read its telemetry fields; a failure is recorded (the run then ends)."""
+        controller, ending = self.parts.controller, self._ending
+        if controller is None:
+            return ()
+        try:
+            controller.reset(self._observe(t))
+            fields = controller.telemetry_fields
+        except (Exception, SystemExit) as err:
+            ending.controller_error = failure_of(err, self.controller_name, "reset", t)
+            return ()
+        try:
+            fields = tuple(fields)
+        except TypeError:
+            fields = None
+        if fields is None or not all(isinstance(f, str) for f in fields):
+            ending.controller_error = ControllerFailure(
+                t, "reset", f"the controller {self.controller_name}'s telemetry_fields is {fields!r}, not a tuple of "
+                            "names", None, ())
+            return ()
+        return fields
+
     def _observe(self, t: float) -> Observation:
         """The base pose estimate (odometry, possibly disturbed) and a copy of the joint angles at t."""
-        d, meas = self.data, self._base_meas
+        d, meas = self.parts.data, self._base_meas
         meas[:] = d.qpos[self._qadr_base]
-        self.disturbances.measure(t, meas)
+        self.parts.disturbances.measure(t, meas)
         return Observation(t, tuple(meas.tolist()), tuple(d.qpos[self._qadr_arm].tolist()))
+
+    def _command(self, t: float) -> Tick | None:
+        """The controller's answer to this tick's observation, checked; None (the run ends) when it raised,
+        answered with something that is not a command, or commanded a value that is not finite."""
+        ending, name = self._ending, self.controller_name
+        if ending.controller_error is not None:
+            return None
+        try:
+            out = self.parts.controller.step(self._observe(t))
+        except NonFiniteCommand as err:  # a stage refused a command that is not finite
+            ending.fault = SimulationFault(t, f"the controller {name}: {err}")
+            return None
+        except (Exception, SystemExit) as err:
+            ending.controller_error = failure_of(err, name, "step", t)
+            return None
+        fields = self.telemetry_fields
+        if (type(out) is not Tick or type(out.command) is not Command or len(out.command.q_dot) != 6
+                or len(out.telemetry) != len(fields)):
+            problem = malformed(out, len(fields), fields)
+            if problem is not None:
+                ending.controller_error = ControllerFailure(t, "step", f"the controller {name} {problem} at "
+                                                                       f"t = {t:.3f} s", None, ())
+                return None
+        cmd = out.command
+        try:
+            q = cmd.q_dot
+            total = cmd.v_B + cmd.omega_B + q[0] + q[1] + q[2] + q[3] + q[4] + q[5]
+            bad = not_finite(cmd) if total - total != 0.0 else None  # inf or NaN somewhere (or an overflow)
+        except (TypeError, ValueError):
+            bad, problem = None, malformed(out, len(fields), fields) or "returned a command that is not numbers"
+            ending.controller_error = ControllerFailure(t, "step", f"the controller {name} {problem} at t = {t:.3f} s",
+                                                        None, ())
+            return None
+        if bad is not None:
+            ending.fault = SimulationFault(t, f"the controller {name} commanded {bad}, which is not a finite number")
+            return None
+        return out
 
     def tick(self) -> bool:
         """One control period: observe, control, disturb, step the physics; False once the run has ended."""
-        m, d, steps, n_sub = self.model, self.data, self._steps, self._n_sub
+        p = self.parts
+        m, d, steps, n_sub = p.model, p.data, self._steps, self._n_sub
         t = d.time
-        obs = self._observe(t)
-        out = self.controller.step(obs)
+        out = self._command(t)
+        if out is None:
+            return False
         cmd = out.command
         # The base's wheels drive along its actual heading (a unicycle cannot move sideways, whatever the
         # odometry believes): the unicycle command becomes world velocities with the simulated yaw.
-        ctrl = self.robot.actuator_commands(d.qpos[self._yaw_adr], cmd.v_B, cmd.omega_B, cmd.q_dot)
-        self.disturbances.command(t, ctrl, d)
+        ctrl = p.robot.actuator_commands(d.qpos[self._yaw_adr], float(cmd.v_B), float(cmd.omega_B),
+                                         [float(v) for v in cmd.q_dot])
+        p.disturbances.command(t, ctrl, d)
         lo, hi = self._ctrl_lo, self._ctrl_hi
         for i in range(9):
             c = ctrl[i]
             if not lo[i] <= c <= hi[i]:
-                if c != c:  # NaN: a controller's bug, not something to drive with
-                    self._ending.fault = SimulationFault(t, f"the controller commanded NaN for {JOINTS[i]}")
+                if c != c:  # a finite command made NaN by the world map cannot happen, but never drive with one
+                    self._ending.fault = SimulationFault(t, f"the actuator command of {JOINTS[i]} is NaN")
                     return False
                 ctrl[i] = lo[i] if c < lo[i] else hi[i]
                 self._clipped[i] += 1
@@ -212,7 +264,7 @@ class Runner:
         sc, tracker, ending = self.scenario, self.tracker, self._ending
         x, y, z = row[4:7].tolist()
         tracker.update(t, x, y, z)
-        if self._has_holds and self.disturbances.holding(t):
+        if self._has_holds and p.disturbances.holding(t):
             self._last_hold = t
         if ending.completed_at != ending.completed_at:  # not completed yet (NaN)
             if tracker.at_end:
@@ -221,49 +273,87 @@ class Runner:
                     ending.completed_at = d.time
             since = tracker.last_progress_t if tracker.last_progress_t > self._last_hold else self._last_hold
             if t - since > sc.stall_timeout:
-                ending.stalled = (since, stall_reason(self, since))
+                ending.stalled = (since, stall_reason(self._stall_state(x, y, z), since))
                 return False
         elif d.time >= ending.completed_at + SETTLE_AFTER_COMPLETION_S:
             return False
-        if self.progress is not None and n % PROGRESS_EVERY_TICKS == 0:
-            self.progress(d.time, self.duration)
+        if n % PROGRESS_EVERY_TICKS == 0:
+            self._progress_history.append((t, tracker.fraction))
+            if self.progress is not None:
+                self.progress(d.time, self.duration)
         return n + 1 < self._n_ticks
+
+    def _stall_state(self, x: float, y: float, z: float) -> StallState:
+        p, tracker = self.parts, self.tracker
+        g = p.robot.geometry
+        nxt = self.samples.points[min(tracker.reached + 1, len(self.samples.points) - 1)]
+        q = p.data.qpos[self._qadr_arm]
+        return StallState(self._fraction(), tuple(float(v) for v in q[:3]), g.q_min, g.q_max,
+                          p.disturbances.blocking_contacts(p.data, p.robot.base_body),
+                          math.dist((x, y, z), nxt.tolist()))
+
+    def _fraction(self) -> float:
+        """The share of the path the wrist has passed along: 1 only once the path is completed."""
+        if self._ending.completed_at == self._ending.completed_at:
+            return 1.0
+        s = self.samples.s
+        return min(self.tracker.fraction, float(s[-2] / s[-1]) if s[-1] > 0 else 0.0)
+
+    def _pace(self) -> float | None:
+        """The share of the path passed per second over the run's last PACE_WINDOW_S (None if it was shorter)."""
+        history = self._progress_history
+        if not history or history[-1][0] - history[0][0] < PACE_WINDOW_S:
+            return None
+        t_end, now = history[-1]
+        then = next(f for t, f in reversed(history) if t <= t_end - PACE_WINDOW_S)
+        return max(0.0, now - then) / PACE_WINDOW_S
 
     def _log(self, t: float, telemetry: tuple[float, ...]) -> None:
         qpos, xpos, xquat, base = self._frames
-        windows = self.disturbances.active(t)
+        windows = self.parts.disturbances.active(t)
         self.recorder.frame(Frame(t, qpos, xpos, xquat, self._site_w, base, self._sensor, telemetry, windows))
 
     def _end_recording(self) -> None:
         if self.recorder is not None:
             self.recorder.end()
 
+    def _end_outputs(self) -> tuple[str, ...]:
+        """Close the recorders; what could not be written, one sentence each (the run's result stands)."""
+        try:
+            self._end_recording()
+        except OutputError as err:
+            return err.messages
+        return ()
+
     def finish(self) -> Result:
         """The last state's distance, the recording closed, and the Result."""
-        d, steps = self.data, self._steps
+        p, steps = self.parts, self._steps
+        d = p.data
         if self._ending.fault is None:  # the last state reached: its distance too
-            mujoco.mj_fwdPosition(self.model, d)
-            mujoco.mj_sensorPos(self.model, d)
+            mujoco.mj_fwdPosition(p.model, d)
+            mujoco.mj_sensorPos(p.model, d)
             steps.room(1)
             steps.block[steps.fill] = self._sensor
             steps.fill += 1
         steps.reduce()
         wall = time.perf_counter() - self._wall0
-        self._end_recording()
-        sc, ending, geom = self.scenario, self._ending, self.robot.geometry
+        output_failures = self._end_outputs()
+        sc, ending, geom = self.scenario, self._ending, p.robot.geometry
         ticks64, ticks32 = self._tick_f64.rows(), self._tick_f32.rows()
         wrist = ticks64[:, 4:7]
         distances = steps.distances.rows()
         sim_dt = sc.rates.sim_dt
         first = None if steps.first_violation is None else steps.first_violation[0] * sim_dt
         end_time = (steps.steps - 1) * sim_dt
-        fraction = 1.0 if ending.completed_at == ending.completed_at else self.tracker.fraction
+        fraction = self._fraction()
+        path_error = distance_to_path(self.samples, wrist)
+        pace = self._pace()
         self.result = Result(
             scenario=sc.name, controller=self.controller_name, ik=self.ik_name, seed=self.seed,
             sim_dt=sim_dt, ctrl_dt=sc.rates.ctrl_dt,
             t=ticks64[:, 0], telemetry={name: ticks32[:, 9 + i] for i, name in enumerate(self.telemetry_fields)},
             base_pose=ticks64[:, 1:4], wrist=wrist, ctrl=ticks32[:, :9],
-            path_error=distance_to_path(self.samples, wrist).astype(np.float32),
+            path_error=path_error.astype(np.float32),
             P_step=distances[:, 0], horizontal_step=distances[:, 1],
             P_min=sc.workspace.P_min, P_max=sc.workspace.P_max,
             shell_P_min=self.shell.P_min, shell_P_max=self.shell.P_max,
@@ -272,10 +362,12 @@ class Runner:
             max_distance=steps.max_distance, min_horizontal=steps.min_horizontal, first_violation_s=first,
             path_s_end=sc.path.s_end, progress_fraction=fraction, completed_at=ending.completed_at,
             clipped=dict(zip(JOINTS, self._clipped)), wall_time_s=wall,
-            verdict=verdict_of(ending, steps, sim_dt, end_time, fraction),
+            verdict=verdict_of(ending, steps, sim_dt, end_time, fraction, pace),
             fault=None if ending.fault is None else str(ending.fault),
             fault_time_s=None if ending.fault is None else ending.fault.sim_time_s,
-            interrupted=ending.interrupted_at is not None)
+            interrupted=ending.interrupted_at is not None,
+            controller_failure=None if ending.controller_error is None else ending.controller_error.as_dict(),
+            output_failures=output_failures)
         return self.result
 
 

@@ -57,7 +57,7 @@
 
       <!-- Puma560 mounting flange on the deck, DH frame 0. -->
       <body name="link1" pos="0 0 0.65" gravcomp="1">
-        <joint name="j1" class="puma" range="-2.792527 2.792527" armature="0.784" damping="5.80"/>
+        <joint name="j1" class="puma" range="-2.792526803190927 2.792526803190927" armature="0.784" damping="5.80"/>
         <inertial pos="0 0 0.336" mass="10" diaginertia="0.35 0.35 0.35"/>
         <geom name="link1_pedestal_visual" class="visual" type="cylinder" size="0.10 0.24" pos="0 0 0.24" material="puma_dark"/>
         <geom name="link1_trunk_visual" class="visual" type="cylinder" size="0.085 0.12" pos="0 0 0.55" material="puma_shell"/>
@@ -65,7 +65,7 @@
 
         <!-- DH frame 1: z along joint 2. Its origin is the shoulder (axes 1 and 2 intersect). -->
         <body name="link2" pos="0 0 0.6718" quat="0.70710678 0.70710678 0 0" gravcomp="1">
-          <joint name="j2" class="puma" range="-0.785398 3.926991" armature="2.325" damping="9.50"/>
+          <joint name="j2" class="puma" range="-0.7853981633974483 3.9269908169872414" armature="2.325" damping="9.50"/>
           <inertial pos="0.068 0.006 0.2275" mass="17.4" diaginertia="0.13 0.524 0.539"/>
           <site name="shoulder"/>
           <geom name="link2_hub_visual" class="visual" type="cylinder" size="0.10 0.13" pos="0 0 0.11" material="puma_shell"/>
@@ -75,21 +75,21 @@
 
           <!-- DH frame 2: the elbow, z along joint 3. -->
           <body name="link3" pos="0.4318 0 0" gravcomp="1">
-            <joint name="j3" class="puma" range="-3.926991 0.785398" armature="0.577" damping="3.98"/>
+            <joint name="j3" class="puma" range="-3.9269908169872414 0.7853981633974483" armature="0.577" damping="3.98"/>
             <inertial pos="0 0.070 0.16415" quat="0.70710678 -0.70710678 0 0" mass="4.8" diaginertia="0.066 0.086 0.0200"/>
             <geom name="link3_elbow_visual" class="visual" type="cylinder" size="0.06 0.045" pos="0 0 0.15005" material="puma_shell"/>
             <geom name="link3_forearm_visual" class="visual" type="cylinder" size="0.045 0.15" pos="0.0203 0.18 0.15005" quat="0.70710678 -0.70710678 0 0" material="puma_shell"/>
 
             <!-- DH frame 3: z along joint 4, the forearm axis. -->
             <body name="link4" pos="0.0203 0 0.15005" quat="0.70710678 -0.70710678 0 0" gravcomp="1">
-              <joint name="j4" class="puma" range="-1.919862 2.967060" armature="0.191" damping="0.41"/>
+              <joint name="j4" class="puma" range="-1.9198621771937625 2.9670597283903604" armature="0.191" damping="0.41"/>
               <inertial pos="0 0 0.4508" quat="0.70710678 0.70710678 0 0" mass="0.82" diaginertia="0.0018 0.0013 0.0018"/>
               <geom name="link4_forearm_visual" class="visual" type="cylinder" size="0.04 0.07" pos="0 0 0.34" material="puma_shell"/>
               <geom name="link4_collision" class="arm_collision" type="capsule" size="0.045" fromto="0 0 0.03 0 0 0.40"/>
 
               <!-- DH frame 4: its origin is the wrist centre (axes 4, 5 and 6 intersect). -->
               <body name="link5" pos="0 0 0.4318" quat="0.70710678 0.70710678 0 0" gravcomp="1">
-                <joint name="j5" class="puma" range="-1.745329 1.745329" armature="0.171" damping="0.43"/>
+                <joint name="j5" class="puma" range="-1.7453292519943295 1.7453292519943295" armature="0.171" damping="0.43"/>
                 <inertial pos="0 0 0" quat="0.70710678 -0.70710678 0 0" mass="0.34" diaginertia="0.0003 0.0004 0.0003"/>
                 <site name="wrist_center"/>
                 <geom name="link5_wrist_visual" class="visual" type="cylinder" size="0.035 0.04" material="puma_dark"/>
@@ -97,7 +97,7 @@
 
                 <!-- DH frame 5: z along joint 6, the tool axis. -->
                 <body name="link6" quat="0.70710678 -0.70710678 0 0" gravcomp="1">
-                  <joint name="j6" class="puma" range="-4.642576 4.642576" armature="0.194" damping="0.22"/>
+                  <joint name="j6" class="puma" range="-4.642575810304916 4.642575810304916" armature="0.194" damping="0.22"/>
                   <inertial pos="0 0 0.032" mass="0.09" diaginertia="0.00015 0.00015 0.00004"/>
                   <geom name="link6_flange_visual" class="visual" type="cylinder" size="0.03 0.012" pos="0 0 0.045" material="puma_tool"/>
                   <geom name="link6_palm_visual" class="visual" type="box" size="0.045 0.015 0.012" pos="0 0 0.07" material="puma_tool"/>

@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import atexit
 import logging
+import os
+import shutil
 import time
 import urllib.parse
 import uuid
@@ -33,7 +35,7 @@ import mujoco
 import numpy as np
 import rerun as rr
 
-from mmsim.errors import MmsimError
+from mmsim.errors import MmsimError, OutputError
 from mmsim.model import workspace as wsp
 from mmsim.output.frames import Frame, RunContext
 from mmsim.output.recording.blueprint import TIMELINE, blueprint, panels_for, scene_eye
@@ -100,6 +102,7 @@ class RerunRecorder:
         self._columns = Columns()
         self._n = 0  # frames in the buffer
         self._t_last = 0.0  # simulated time of the last frame [s]
+        self.file_error: str | None = None  # why the .rrd could not be written (the run and the viewers go on)
         self._closed = False
         atexit.register(self.close)  # a run that raised past the runner still gets its buffer and footer written
 
@@ -158,8 +161,7 @@ class RerunRecorder:
         try:
             if self._n:
                 self._send()
-            if self._file is not None:
-                self._file.flush()  # blocks until written
+            self._flush_file()  # blocks until written
             self._check_viewers()
             for rec in (self._viewers, self._server):
                 if rec is not None:
@@ -176,6 +178,8 @@ class RerunRecorder:
                     rec.disconnect()  # closes the file with its footer
             if self._server is None:
                 atexit.unregister(self.close)  # nothing left to close
+        if self.file_error is not None:
+            raise OutputError(self.file_error)
 
     def close(self) -> None:
         """end(), then stop serving (the web viewer's data goes with it)."""
@@ -247,9 +251,35 @@ class RerunRecorder:
         # Wait until the file has the batch (it then holds every frame sent so far); do not wait for a viewer:
         # a slow or absent viewer must not stall the simulation.
         for stream in self._streams:
-            stream.flush(timeout_sec=1e38 if stream is self._file else 0.0)
+            if stream is not self._file:
+                stream.flush(timeout_sec=0.0)
+        self._flush_file()
         self._check_viewers()
         self._last_send = time.perf_counter()
+
+    def _flush_file(self) -> None:
+        """Wait until the file has everything sent; if its writer has stopped (a full disk, a file-size limit),
+        say why once and go on without the file (the viewers keep streaming)."""
+        if self._file is None:
+            return
+        try:
+            self._file.flush(timeout_sec=1e38)
+        except RuntimeError as err:
+            file, self._file = self._file, None
+            self._streams.remove(file)
+            self._tee.streams = self._streams
+            try:
+                file.disconnect()
+            except Exception:  # it is gone already; the reason is what matters
+                pass
+            folder = os.path.dirname(os.path.abspath(self.rrd))
+            try:
+                full = shutil.disk_usage(folder).free == 0
+            except OSError:
+                full = False
+            why = "the disk is full" if full else f"rerun: {' '.join(str(err).split())}"
+            self.file_error = (f"the recording {self.rrd} could not be written past t = {self._t_last:.1f} s ({why}); "
+                               "it holds the frames written until then")
 
 
 class _Tee:

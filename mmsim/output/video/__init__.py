@@ -15,6 +15,9 @@ from mmsim.output.video.writers import FORMATS, GIF_MAX_FPS, missing_dependency,
 
 MAX_SIDE_PX = 4096
 GIF_MAX_BYTES = 2e9  # a GIF's frames wait in memory (a byte a pixel) until the file is written
+# Frames an .mp4 may have: each is rendered (about 50 ms in software), so 10^6 frames is about 14 hours of
+# rendering, 9 hours of video at 30 fps.
+MP4_MAX_FRAMES = 1_000_000
 
 __all__ = ["VideoRecorder", "VideoSettings", "check_video"]
 
@@ -36,8 +39,12 @@ def check_video(settings: VideoSettings, duration_s: float | None = None) -> str
         raise MmsimError(f"a .gif plays at most {GIF_MAX_FPS} frames per second, got {s.fps}")
     if not s.speed > 0:
         raise MmsimError(f"the playback speed must be > 0, got {s.speed}")
-    if fmt == ".gif" and duration_s is not None:
-        frames = duration_s * s.fps / s.speed
+    frames = None if duration_s is None else duration_s * s.fps / s.speed
+    if fmt == ".mp4" and frames is not None and frames > MP4_MAX_FRAMES:
+        raise MmsimError(f"an .mp4 of this run would have {frames:.3g} frames ({duration_s:g} s simulated at {s.fps} "
+                         f"frames per second of video and {s.speed:g} simulated seconds per second), more than "
+                         f"{MP4_MAX_FRAMES:,}: raise --video-speed or lower --video-fps")
+    if fmt == ".gif" and frames is not None:
         if frames * s.width * s.height > GIF_MAX_BYTES:
             raise MmsimError(f"a .gif of this run would keep {frames:.0f} frames of {s.width}x{s.height} in memory "
                              f"({frames * s.width * s.height / 1e9:.1f} GB): lower the rate or the size, raise the "

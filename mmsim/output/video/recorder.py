@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import mujoco
 
+from mmsim.errors import OutputError
 from mmsim.output.frames import Frame, RunContext
 from mmsim.output.video import scene as marks
 from mmsim.output.video.gl import OffscreenRenderer
@@ -42,6 +43,7 @@ class VideoRecorder:
     def __init__(self, settings: VideoSettings, backend: str | None = None):
         self.settings, self.backend = settings, backend
         self.frames = 0
+        self.error: str | None = None  # why the video could not be written (the run goes on)
         self._writer = self._renderer = None
 
     def begin(self, context: RunContext) -> None:
@@ -87,15 +89,28 @@ class VideoRecorder:
         distance = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
         margin = min(distance - self._P[0], self._P[1] - distance)
         self._min_margin = min(self._min_margin, margin)
-        if frame.t + 1e-9 < self._next_t:
+        if frame.t + 1e-9 < self._next_t or self._writer is None:
             return
         image = None
         while frame.t + 1e-9 >= self._next_t:  # this tick is the picture of every frame due by now
             if image is None:
                 image = self._picture(frame, margin)
-            self._writer.write(image)
+            try:
+                self._writer.write(image)
+            except OSError as err:  # a full disk: say why at the end, and stop writing
+                self._give_up(f"the video {self.settings.path} could not be written at t = {frame.t:.1f} s "
+                              f"({err.strerror or err})")
+                return
             self.frames += 1
             self._next_t = self.frames * self._dt
+
+    def _give_up(self, why: str) -> None:
+        self.error = why
+        writer, self._writer = self._writer, None
+        try:
+            writer.discard()
+        except OSError:
+            pass
 
     def _picture(self, frame: Frame, margin: float):
         r, d = self._renderer, self._data
@@ -120,12 +135,23 @@ class VideoRecorder:
         return self._overlay.draw(r.render(), frame.t, margin, self._min_margin, active)
 
     def end(self) -> None:
+        """Close the file whole (OutputError if it could not be written; the frames up to a failure are kept
+        only by a file that could be closed)."""
         writer, renderer = self._writer, self._renderer
         self._writer = self._renderer = None
         try:
             if writer is not None:
-                writer.close()
+                try:
+                    writer.close()
+                except OSError as err:
+                    self.error = f"the video {self.settings.path} could not be written ({err.strerror or err})"
+                    try:
+                        writer.discard()
+                    except OSError:
+                        pass
         finally:
             if renderer is not None:
                 renderer.close()
+        if self.error is not None:
+            raise OutputError(self.error)
 
