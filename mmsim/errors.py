@@ -63,17 +63,6 @@ class RunError(MmsimError):
     exit_status = EXIT_FAULT
 
 
-class SimulationFault(MmsimError):
-    """How a run that could not go on ended: the physics diverged, or a command was not finite. The runner
-    records it (it ends the run with the verdict `fault`, exit status 3); it is not raised."""
-
-    exit_status = EXIT_FAULT
-
-    def __init__(self, sim_time_s: float, message: str):
-        self.sim_time_s = sim_time_s
-        super().__init__(f"simulation fault at t = {sim_time_s:.3f} s: {message}")
-
-
 class NonFiniteCommand(MmsimError):
     """A stage of a controller was handed, or produced, a command that is not finite (NaN, inf). Raised inside
     a controller's step; the runner ends the run as a fault with the message (exit status 3)."""

@@ -1,4 +1,4 @@
-"""Tests for mmsim.coordination: the rho_r_dot formula of Sec. 3.3 against finite differences, and the signs
+"""Tests for mmsim.control.coordination: the rho_r_dot formula of Sec. 3.3 against finite differences, and the signs
 the corrected S_BA / S_AB promise (docs/paper.md, corrections C2 and C3), over many random reference states.
 
 What the corrected design promises, derived from the formulas (E_B = exp(-mu_B soft_sign(R_max - rho_r, w)),

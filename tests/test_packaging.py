@@ -105,3 +105,14 @@ def test_the_licence_is_an_spdx_expression_and_types_ship():
     assert not any(c.startswith("License ::") for c in PROJECT["classifiers"])  # superseded by the expression
     assert "Typing :: Typed" in PROJECT["classifiers"] and (ROOT / "mmsim" / "py.typed").is_file()
     assert PYPROJECT["tool"]["setuptools"]["package-data"]["mmsim"] == ["py.typed"]
+
+
+def test_every_package_data_pattern_matches_files():
+    """A pattern that matches nothing ships nothing (the model's licence was such a pattern once)."""
+    st = PYPROJECT["tool"]["setuptools"]
+    dirs = st.get("package-dir", {})
+    for package, patterns in st["package-data"].items():
+        folder = ROOT / dirs.get(package, package.replace(".", "/"))
+        for pattern in patterns:
+            assert list(folder.glob(pattern)), f"{package}: {pattern} matches nothing in {folder}"
+    assert (ROOT / "models" / "xr4000_puma560" / "LICENSE").read_text() == (ROOT / "LICENSE").read_text()

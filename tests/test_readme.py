@@ -54,3 +54,14 @@ def test_readme_assert_holds_example_runs_and_can_fail(tmp_path):
     proc = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert "incomplete: the path was not finished" in proc.stdout
+
+
+def test_bare_commands_come_after_the_advice_to_activate_the_venv():
+    """A fresh shell finds neither `mmsim` nor the venv's `python`: README says to activate it before the first
+    example that calls them bare."""
+    text = (ROOT / "README.md").read_text()
+    advice = text.index(". .venv/bin/activate")
+    blocks = re.finditer(r"^```(?:sh|text)?\n(.*?)^```", text, flags=re.S | re.M)
+    bare = [m.start() for m in blocks
+            if re.search(r"^(\$ )?(mmsim|python) ", m.group(1), flags=re.M)]
+    assert bare and min(bare) > advice

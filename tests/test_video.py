@@ -181,7 +181,7 @@ def test_the_camera_frames_the_task():
     path = sc.path.sample(200)
     aspect, fovy = 16 / 9, 45.0
     cam = marks.frame_task(path, fovy, aspect)
-    forward, right, up = marks._axes(cam.azimuth, cam.elevation)
+    forward, right, up = marks.camera_axes(cam.azimuth, cam.elevation)
     eye = np.array(cam.lookat) - cam.distance * forward
     lo, hi = path.min(axis=0) - marks.REACH_M, path.max(axis=0) + marks.REACH_M
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (0.0, marks.ROBOT_TOP_M)])
@@ -205,3 +205,29 @@ def test_trail_merges_straight_runs():
                               np.zeros(1001)])
     kept = marks.simplified(circle, 0.003)
     assert 20 < len(kept) < 100  # a circle of 1 m radius within 3 mm
+
+
+def test_the_marks_stand_out_from_the_floor_and_from_each_other():
+    """The floor's checks (the scene's groundplane) are dark blue: no mark is drawn in a colour near them, and
+    the marks differ from each other (the base path was once blue on that blue floor)."""
+    from mmsim.model.robot import load_scene
+
+    m = load_scene(meshes=False)
+    tex = m.tex("groundplane")
+    floor = np.asarray(m.tex_data[tex.adr[0]:tex.adr[0] + tex.width[0] * tex.height[0] * tex.nchannel[0]], float)
+    floor = floor.reshape(-1, tex.nchannel[0])[:, :3] / 255.0
+    colours, counts = np.unique(np.round(floor, 2), axis=0, return_counts=True)
+    floor_colours = colours[np.argsort(counts)[-2:]]  # the two checks (not the thin edge lines between them)
+    marks_rgb = {name: np.array(getattr(marks, name)[:3]) for name in
+                 ("PATH_RGBA", "BASE_PATH_RGBA", "GRIPPER_REF_RGBA", "BASE_REF_RGBA")}
+    import colorsys
+
+    def hue_deg(rgb) -> float:
+        return 360.0 * colorsys.rgb_to_hsv(*rgb)[0]
+
+    for name, rgb in marks_rgb.items():
+        for f in floor_colours:
+            gap = abs(hue_deg(rgb) - hue_deg(f)) % 360.0
+            assert min(gap, 360.0 - gap) > 45.0, (name, rgb, f)  # not the floor's hue
+    distinct = [marks_rgb["PATH_RGBA"], marks_rgb["BASE_PATH_RGBA"], marks_rgb["GRIPPER_REF_RGBA"]]
+    assert min(np.linalg.norm(a - b) for i, a in enumerate(distinct) for b in distinct[i + 1:]) > 0.4

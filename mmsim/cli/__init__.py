@@ -1,4 +1,4 @@
-"""The `mmsim` command line (also `python -m mmsim`): `run`, `check` and `sweep`.
+"""Layer 8, the `mmsim` command line (also `python -m mmsim`): `run`, `check` and `sweep`.
 
 Exit status (`mmsim.errors`): 0 success; 1 the workspace was violated or the run failed its task (the reason
 is the last line printed); 2 bad input (usage, a scenario file, a controller that does not exist, a missing

@@ -18,13 +18,10 @@ from __future__ import annotations
 
 import abc
 import dataclasses
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 from mmsim.model.spec import ArmGeometry, RobotLimits
 from mmsim.scenario.types import Scenario
-
-if TYPE_CHECKING:
-    from mmsim.control.ik import IKStrategy
 
 
 class Observation(NamedTuple):
@@ -48,6 +45,27 @@ class Tick(NamedTuple):
 
     command: Command
     telemetry: tuple[float, ...]  # one value per name of the controller's telemetry_fields, in order
+
+
+class IKSolution(NamedTuple):
+    """One tick's answer of an IK strategy."""
+
+    q_dot: tuple[float, float, float]  # j1..j3 [rad/s]
+    singular: bool  # the Jacobian was (near) singular this tick
+    telemetry: tuple[float, ...] = ()  # one value per name of the strategy's telemetry_fields
+
+
+class IKStrategy(abc.ABC):
+    """Base of the IK strategies. `name` is what `--ik` calls it and what the summary reports."""
+
+    name: str = ""
+    telemetry_fields: tuple[str, ...] = ()
+
+    @abc.abstractmethod
+    def solve(self, observation: Observation, r_A_dot: tuple[float, float, float], v_B: float,
+              omega_B: float) -> IKSolution:
+        """j1..j3 rates that give the wrist centre the world velocity r_A_dot [m/s] while the base moves at
+        (v_B [m/s], omega_B [rad/s]), at the measured state of `observation`."""
 
 
 @dataclasses.dataclass(frozen=True)

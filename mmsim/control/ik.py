@@ -15,41 +15,18 @@ A strategy is given to a controller when it is built (`ControllerSetup.ik`) and 
 
 from __future__ import annotations
 
-import abc
-import math
-from typing import NamedTuple
-
 import numpy as np
 
-from mmsim.control.api import Observation
+from mmsim.control.api import IKSolution, IKStrategy
 from mmsim.errors import SingularJacobianError
 from mmsim.model import kinematics as kin
 from mmsim.model.spec import ArmGeometry
 
+__all__ = ["AnalyticIK", "ComparedIK", "IKSolution", "IKStrategy"]
+
 # Damped least squares on the singularity itself [m] (J in m/rad): the joint rates stay below
 # |r_A_dot - F| / (2 lambda), 1.5 rad/s at 0.15 m/s.
 DAMPING_MAX_M = 0.05
-
-
-class IKSolution(NamedTuple):
-    """One tick's answer of an IK strategy."""
-
-    q_dot: tuple[float, float, float]  # j1..j3 [rad/s]
-    singular: bool  # the Jacobian was (near) singular this tick
-    telemetry: tuple[float, ...] = ()  # one value per name of the strategy's telemetry_fields
-
-
-class IKStrategy(abc.ABC):
-    """Base of the IK strategies. `name` is what `--ik` calls it and what the summary reports."""
-
-    name: str = ""
-    telemetry_fields: tuple[str, ...] = ()
-
-    @abc.abstractmethod
-    def solve(self, observation: Observation, r_A_dot: tuple[float, float, float], v_B: float,
-              omega_B: float) -> IKSolution:
-        """j1..j3 rates that give the wrist centre the world velocity r_A_dot [m/s] while the base moves at
-        (v_B [m/s], omega_B [rad/s]), at the measured state of `observation`."""
 
 
 class AnalyticIK(IKStrategy):

@@ -4,7 +4,7 @@ copy of the model, never the simulation's state.
 
 Every control tick `MinkArmIK.solve` poses a mink `Configuration` at the measured state and asks mink for
 the joint velocities that move the wrist centre by (r_A_dot - F) dt in one tick, where F is the wrist's
-velocity due to the base's commanded unicycle motion (`mmsim.kinematics.base_motion_term`). The base's motion
+velocity due to the base's commanded unicycle motion (`mmsim.model.kinematics.base_motion_term`). The base's motion
 is given, not solved for: its three dofs are frozen (as are the wrist joints j4..j6, which the controller
 holds), so the arm alone makes up the difference, which is eq. 4, q_dot = J^-1 (r_A_dot - F).
 

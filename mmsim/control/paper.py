@@ -29,10 +29,10 @@ HEADING_FADE_M = 0.02
 
 
 def arm_calibration(gains: Gains, errata: Errata = Errata()) -> float:
-    """c_A: the scenario's, else e^{alpha_A v_A0 / k_A} (1 as printed: the paper gives no value)."""
-    if gains.c_A is not None:
-        return gains.c_A
-    return 1.0 if errata.calibration else math.exp(gains.alpha_A * gains.v_A0 / gains.k_A)
+    """c_A: the scenario's, else e^{alpha_A v_A0 / k_A} (`Gains.c_A_value`); 1 as printed (the paper gives none)."""
+    if gains.c_A is None and errata.calibration:
+        return 1.0
+    return gains.c_A_value
 
 
 class PaperReferenceLaw(ReferenceLaw):

@@ -1,13 +1,14 @@
 """The summary JSON of a run (README lists every key): strict JSON, `null` where a value does not exist
-(a telemetry field the controller does not write, a margin of a run without a physics step)."""
+(a telemetry field the controller does not write, a margin of a run without a physics step).
+
+`summary(result)` reads a `mmsim.output.result.Result` (which calls it from `Result.summary()`); this module
+does not import that one, so the two do not import each other."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
-
-from mmsim.output.result import Result
 
 
 def _num(x) -> float | None:
@@ -18,14 +19,14 @@ def _num(x) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def _extreme(result: Result, name: str, fn) -> float | None:
+def _extreme(result, name: str, fn) -> float | None:
     a = result.telemetry.get(name)
     if a is None or not a.size or not np.any(np.isfinite(a)):
         return None
     return _num(fn(a[np.isfinite(a)]))
 
 
-def _figure4(r: Result) -> dict:
+def _figure4(r) -> dict:
     """The paper's Figure 4 bottom panel in numbers: the projected distances against their bounds [m]."""
     if not r.t.size:
         return {}
@@ -44,7 +45,8 @@ def _figure4(r: Result) -> dict:
     }
 
 
-def summary(r: Result) -> dict:
+def summary(r) -> dict:
+    """The summary of the Result r."""
     err = r.path_error.astype(np.float64)
     out = {
         "scenario": r.scenario,

@@ -1,4 +1,4 @@
-"""Gripper reference paths r_Ad(s) in the world frame, with exact derivatives (`mmsim.paths.base` has the
+"""Layer 2, paths: gripper reference paths r_Ad(s) in the world frame, with exact derivatives (`mmsim.paths.base` has the
 conventions), and the measures of how an actual wrist follows one (`mmsim.paths.tracking`)."""
 
 from mmsim.paths.base import Path

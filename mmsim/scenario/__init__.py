@@ -1,4 +1,4 @@
-"""Layer 2, the task: scenarios as frozen dataclasses (`types`), read from TOML files (`loader`, with the
+"""Layer 3, the task: scenarios as frozen dataclasses (`types`), read from TOML files (`loader`, with the
 typed reader `toml_table`) and checked against the robot (`feasibility`)."""
 
 from mmsim.scenario.loader import load_scenario, parse_scenario, with_overrides

@@ -30,14 +30,13 @@ import numpy as np
 from mmsim.errors import ScenarioError
 from mmsim.model import kinematics as kin
 from mmsim.model import workspace as wsp
-from mmsim.model.spec import ARM_JOINTS, ArmGeometry, RobotLimits
+from mmsim.model.spec import ARM_JOINTS, JOINT_STOP_RAD, ArmGeometry, RobotLimits
 from mmsim.paths import Arc, Line, Path, Polyline, Spline
 from mmsim.scenario.types import Push, Scenario
 
 REACH_SAMPLES = 501  # path samples at which the height and the coordination band are checked
 MAX_COORDINATE_M = 1e4  # [m] every position of a scenario lies within this of the world origin
 MAX_EXPONENT = 700.0  # e^x overflows a double beyond about 709
-JOINT_STOP_RAD = 0.02  # the guard stops each joint this far short of its limit (mmsim.control.safety_filter)
 BRANCH_R_SAMPLES = 25  # horizontal distances in [R_min, R_max] tried per path height for a branch
 
 
@@ -261,10 +260,9 @@ def _guard(sc: Scenario, geom: ArmGeometry, limits: RobotLimits, fail: _Fail) ->
     half = 0.5 * (ws.P_max - ws.P_min)
     if gd.margin >= half:
         fail("guard.margin", f"{gd.margin} m leaves no workspace: it must be below half of [P_min, P_max], {half:.3g} m")
-    P_out, P_in = ws.P_max - gd.margin, ws.P_min + gd.margin
-    r_cyl = wsp.shoulder_singularity_radius(geom, ws.shoulder_margin + gd.margin)
+    P_out, P_in, r_cyl, z_shoulder = wsp.WorkspaceBounds.of(geom, ws, gd)  # what the guard keeps
     z = sc.path.sample(REACH_SAMPLES)[:, 2]
-    dz = z - geom.shoulder_height_m
+    dz = z - z_shoulder
     lo, hi = wsp.projected_bounds(P_in, P_out, dz, r_cyl)
     if not np.all(np.isfinite(hi)):
         worst = float(z[np.argmax(np.abs(dz))])

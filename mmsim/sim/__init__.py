@@ -1,2 +1,2 @@
-"""Layer 5, the simulation: the runner that owns time and the MuJoCo state (`runner`), the disturbances it
+"""Layer 6, the simulation: the runner that owns time and the MuJoCo state (`runner`), the disturbances it
 applies (`disturbances`), its growing records (`records`) and how a run ends (`ending`)."""

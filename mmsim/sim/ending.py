@@ -7,7 +7,6 @@ import dataclasses
 import math
 from typing import NamedTuple
 
-from mmsim.errors import SimulationFault
 from mmsim.model.spec import ARM_JOINTS
 from mmsim.output.verdict import Verdict, decide
 from mmsim.sim.controller_calls import ControllerFailure
@@ -16,12 +15,22 @@ AT_LIMIT_RAD = 0.03  # a joint this close to a limit counts as at it [rad]
 PACE_WINDOW_S = 10.0  # [s] the pace of a run that ran out of time is measured over its last this many seconds
 
 
+class Fault(NamedTuple):
+    """Why a run could not go on (the verdict fault): the physics diverged, or a command was not finite."""
+
+    sim_time_s: float  # [s]
+    message: str
+
+    def __str__(self) -> str:
+        return f"simulation fault at t = {self.sim_time_s:.3f} s: {self.message}"
+
+
 @dataclasses.dataclass
 class Ending:
     """What ended a run, filled in by the runner as it happens."""
 
     completed_at: float = math.nan  # [s] when the wrist reached the path's end
-    fault: SimulationFault | None = None
+    fault: Fault | None = None
     controller_error: ControllerFailure | None = None
     interrupted_at: float | None = None  # [s]
     stalled: tuple[float, str] | None = None  # (since [s], the reason)

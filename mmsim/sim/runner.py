@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 
 from mmsim.control.api import Command, Observation, Tick
-from mmsim.errors import NonFiniteCommand, OutputError, SimulationFault
+from mmsim.errors import NonFiniteCommand, OutputError
 from mmsim.model import workspace as wsp
 from mmsim.model.spec import JOINTS
 from mmsim.output.frames import Frame, Recorder, RunContext
@@ -35,7 +35,7 @@ from mmsim.paths.tracking import PathSamples, ProgressTracker, distance_to_path
 from mmsim.scenario.types import Scenario
 from mmsim.sim.assembly import RunParts, assemble
 from mmsim.sim.controller_calls import ControllerFailure, failure_of, malformed, not_finite
-from mmsim.sim.ending import PACE_WINDOW_S, Ending, StallState, stall_reason, verdict_of
+from mmsim.sim.ending import PACE_WINDOW_S, Ending, Fault, StallState, stall_reason, verdict_of
 from mmsim.sim.records import GrowingRows, StepStats
 
 # After the wrist reaches the path's end, the run goes on this long for it to settle [s].
@@ -178,7 +178,7 @@ class Runner:
         try:
             out = self.parts.controller.step(self._observe(t))
         except NonFiniteCommand as err:  # a stage refused a command that is not finite
-            ending.fault = SimulationFault(t, f"the controller {name}: {err}")
+            ending.fault = Fault(t, f"the controller {name}: {err}")
             return None
         except (Exception, SystemExit) as err:
             ending.controller_error = failure_of(err, name, "step", t)
@@ -202,7 +202,7 @@ class Runner:
                                                         None, ())
             return None
         if bad is not None:
-            ending.fault = SimulationFault(t, f"the controller {name} commanded {bad}, which is not a finite number")
+            ending.fault = Fault(t, f"the controller {name} commanded {bad}, which is not a finite number")
             return None
         return out
 
@@ -225,7 +225,7 @@ class Runner:
             c = ctrl[i]
             if not lo[i] <= c <= hi[i]:
                 if c != c:  # a finite command made NaN by the world map cannot happen, but never drive with one
-                    self._ending.fault = SimulationFault(t, f"the actuator command of {JOINTS[i]} is NaN")
+                    self._ending.fault = Fault(t, f"the actuator command of {JOINTS[i]} is NaN")
                     return False
                 ctrl[i] = lo[i] if c < lo[i] else hi[i]
                 self._clipped[i] += 1
@@ -255,7 +255,7 @@ class Runner:
         w = self._warnings
         if w[_DIVERGED[0]] or w[_DIVERGED[1]] or w[_DIVERGED[2]] or not math.isfinite(d.qpos[0] + d.qvel[0]):
             detail = " ".join(self._mujoco_messages[-1].split()) if self._mujoco_messages else "non-finite state"
-            self._ending.fault = SimulationFault(t, f"MuJoCo: {detail}")
+            self._ending.fault = Fault(t, f"MuJoCo: {detail}")
             return False  # this period's rows are not kept: the state they describe diverged
         steps.fill = k0 + n_sub
         self._ticks = f64.n = f32.n = n + 1

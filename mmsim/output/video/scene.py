@@ -20,9 +20,11 @@ ROBOT_TOP_M = 1.55  # above the floor: the shoulder (1.32 m) and the upper arm a
 FIT_MARGIN = 1.03  # room around the framed box
 
 PATH_RGBA = (1.0, 0.82, 0.2, 1.0)  # the desired gripper path
-BASE_PATH_RGBA = (0.25, 0.55, 1.0, 0.95)  # the base path as the planner built it (the base reference's trail)
+# The base path as the planner built it (the base reference's trail) and the base reference: magenta, which the
+# floor's dark blue checks (the scene's groundplane) and the yellow and red marks do not have.
+BASE_PATH_RGBA = (0.95, 0.35, 0.9, 0.95)
 GRIPPER_REF_RGBA = (1.0, 0.25, 0.1, 1.0)
-BASE_REF_RGBA = (0.25, 0.55, 1.0, 1.0)
+BASE_REF_RGBA = (0.95, 0.35, 0.9, 1.0)
 # in 0-255, for a GIF's palette: the marks and a darker shade of each (lit from the side)
 COLOURS = tuple(tuple(round(255 * f * c) for c in rgba[:3]) for rgba in (PATH_RGBA, BASE_PATH_RGBA, GRIPPER_REF_RGBA)
                 for f in (1.0, 0.7))
@@ -49,7 +51,7 @@ class FreeCamera(NamedTuple):
         camera.distance, camera.azimuth, camera.elevation = self.distance, self.azimuth, self.elevation
 
 
-def _axes(azimuth: float, elevation: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def camera_axes(azimuth: float, elevation: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """MuJoCo's free camera: forward, right and up unit vectors."""
     a, e = math.radians(azimuth), math.radians(elevation)
     forward = np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
@@ -60,7 +62,7 @@ def _axes(azimuth: float, elevation: float) -> tuple[np.ndarray, np.ndarray, np.
 def fit_distance(corners: np.ndarray, lookat: np.ndarray, azimuth: float, elevation: float, fovy_deg: float,
                  aspect: float) -> float:
     """The smallest camera distance from `lookat` at which every corner (n, 3) is in the picture."""
-    forward, right, up = _axes(azimuth, elevation)
+    forward, right, up = camera_axes(azimuth, elevation)
     rel = corners - lookat
     tan_v = math.tan(math.radians(fovy_deg) / 2)
     tan_h = tan_v * aspect
@@ -72,7 +74,7 @@ def fit_distance(corners: np.ndarray, lookat: np.ndarray, azimuth: float, elevat
 def _centred(corners: np.ndarray, lookat: np.ndarray, azimuth: float, elevation: float, fovy_deg: float,
               aspect: float) -> tuple[np.ndarray, float]:
     """Move lookat (across the view) until the corners' picture is centred, refitting the distance."""
-    forward, right, up = _axes(azimuth, elevation)
+    forward, right, up = camera_axes(azimuth, elevation)
     for _ in range(4):
         distance = fit_distance(corners, lookat, azimuth, elevation, fovy_deg, aspect)
         rel = corners - (lookat - distance * forward)
