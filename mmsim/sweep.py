@@ -11,27 +11,20 @@ verdict, whose exit status is the sweep's. The command line's table is `mmsim.cl
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import math
-import multiprocessing
-import os
-import signal
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-from mmsim import DISTRIBUTION
 from mmsim.errors import MmsimError, UsageError
 from mmsim.output.verdict import Verdict, worst
+from mmsim.parallel import Progress, run_parallel
 from mmsim.scenario.types import ActuatorWeakness, Disturbance, Obstacle, OdometryNoise, Push, Scenario
 
 MIN_WINDOW_S = 0.1  # [s] a scaled disturbance window is never shorter than this
 SEED_BOUND = 2**31  # trial run seeds are drawn from [0, SEED_BOUND)
-RAY_HINT = f"pip install '{DISTRIBUTION}[cluster]'"
-
-Progress = Callable[[int, int], None]  # (trials done, trials in all)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,93 +170,18 @@ def run_trials(scenario: Scenario, trials: Sequence[Trial], *, controller: str =
 
     controller: a name or MODULE:CLASS (a file path is made absolute, so workers find it); workers:
     processes (default os.cpu_count(); 1 runs in this process). ray_address: None for local processes;
-    "" for a local Ray runtime; otherwise the address of a Ray cluster. progress(done, total) is called as
-    trials finish. Raises UsageError for a controller or IK that does not exist.
+    "" for a local Ray runtime; otherwise the address of a Ray cluster (`mmsim.parallel`). progress(done,
+    total) is called as trials finish. Raises UsageError for a controller or IK that does not exist.
     """
     from mmsim.control.registry import check_ik, controller_class, portable_spec
 
     controller_class(controller)  # fail here, once, not in every worker
     check_ik(ik)
     controller = portable_spec(controller)
-    workers = max(1, min(workers or os.cpu_count() or 1, len(trials) or 1))
-    report = progress or (lambda done, total: None)
-    job = (controller, ik, duration)
-    if ray_address is not None:
-        rows = _run_on_ray(scenario, trials, job, workers, ray_address, report)
-    elif workers == 1:
-        rows = []
-        for trial in trials:
-            rows.append(run_trial(scenario, trial, *job))
-            report(len(rows), len(trials))
-    else:
-        rows = _run_in_pool(scenario, trials, job, workers, report)
+    tasks = [(trial, controller, ik, duration) for trial in trials]
+    rows = run_parallel(run_trial, scenario, tasks, workers=workers, ray_address=ray_address,
+                        progress=progress, what="trial")
     return sorted(rows, key=lambda r: r["index"])
-
-
-def _pool_context() -> multiprocessing.context.BaseContext:
-    """forkserver where there is one (no fork of a process that may hold MuJoCo or threads), else spawn."""
-    methods = multiprocessing.get_all_start_methods()
-    if "forkserver" not in methods:
-        return multiprocessing.get_context("spawn")
-    ctx = multiprocessing.get_context("forkserver")
-    # The server imports mmsim (numpy, MuJoCo) once; every worker forks from it ready to run.
-    ctx.set_forkserver_preload(["mmsim.sim.runner", "mmsim.sweep"])
-    return ctx
-
-
-def _ignore_sigint() -> None:
-    """Workers leave Ctrl-C to the parent, which cancels the trials not started and waits for the others."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _run_in_pool(scenario, trials, job, workers, report) -> list[dict]:
-    rows = []
-    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=_pool_context(),
-                                                initializer=_ignore_sigint) as pool:
-        futures = [pool.submit(run_trial, scenario, trial, *job) for trial in trials]
-        try:
-            for future in concurrent.futures.as_completed(futures):
-                rows.append(future.result())
-                report(len(rows), len(trials))
-        except BaseException:
-            pool.shutdown(wait=True, cancel_futures=True)
-            raise
-    return rows
-
-
-def _run_on_ray(scenario, trials, job, workers, address, report) -> list[dict]:
-    try:
-        import ray
-    except ImportError:
-        raise MmsimError(f"--ray needs Ray, which is not installed: {RAY_HINT}") from None
-    started = not ray.is_initialized()
-    if started:
-        local = {"num_cpus": workers} if not address else {}
-        ray.init(address=address or None, include_dashboard=False, log_to_driver=False,
-                 logging_level="WARNING", **local)
-    try:
-        remote = ray.remote(num_cpus=1)(run_trial)
-        scenario_ref = ray.put(scenario)
-        pending = [remote.remote(scenario_ref, trial, *job) for trial in trials]
-        rows = []
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            try:
-                rows.append(ray.get(done[0]))
-            except ray.exceptions.RayError as err:
-                raise MmsimError(f"a trial failed on Ray: {_last_line(str(err))}") from err
-            report(len(rows), len(trials))
-        return rows
-    finally:
-        if started:
-            ray.shutdown()
-
-
-def _last_line(text: str) -> str:
-    """The exception at the end of a Ray task's traceback, with a hint when the worker lacks mmsim."""
-    last = [ln.strip() for ln in text.splitlines() if ln.strip()][-1]
-    missing = "No module named 'mmsim" in last
-    return last + (" (the Ray workers need mmsim installed, or the driver's folder on their path)" if missing else "")
 
 
 def aggregate(rows: Sequence[dict]) -> dict:
