@@ -1,67 +1,63 @@
-"""Every shipped scenario with every controller; prints README's comparison table (Markdown).
+"""Regenerate README's controller table: run the `mmsim compare` command README names, write its Markdown
+between README's markers.
 
-    python benchmarks/compare_controllers.py [--json OUT.json] [--controllers printed,paper,guarded,baseline]
+    python benchmarks/compare_controllers.py            # README.md, in place (about 2.5 min on 2 CPUs)
+    python benchmarks/compare_controllers.py --print    # the table only, README untouched
 
-`baseline` is the resolved-rate whole-body controller without coordination
-(`mmsim.control.resolved_rate:ResolvedRateController`, docs/controllers.md). A cell gives the verdict, then
-the violating physics steps and the smallest margin to [P_min, P_max], or the margin and when the path was
-done.
+The command is the begin marker's (`<!-- mmsim compare ... -->`), run in the checkout (so its scenarios/
+are the ones compared) with this checkout's mmsim, whether or not it is installed. README is rewritten only
+when the command ran to the end (exit status 0 or 1: every run has a verdict).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import os
+import re
+import shlex
+import subprocess
 import sys
-from concurrent.futures import ProcessPoolExecutor
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-CONTROLLERS = {"printed": "printed", "paper": "paper", "guarded": "guarded",
-               "baseline": "mmsim.control.resolved_rate:ResolvedRateController"}
+README = ROOT / "README.md"
+BEGIN = re.compile(r"^<!-- (mmsim compare [^\n]*?) -->\n", re.M)
+END = "<!-- end of mmsim compare -->\n"
 
 
-def _run(job: tuple[str, str]) -> dict:
-    from mmsim.scenario.loader import load_scenario
-    from mmsim.sim.runner import Runner
-
-    path, name = job
-    sc = load_scenario(path)
-    s = Runner(sc, controller=CONTROLLERS[name]).run().summary()
-    return {"scenario": sc.name, "controller": name,
-            **{k: s[k] for k in ("verdict", "workspace", "tracking", "progress", "commands", "sim_time_s")}}
+def section(text: str) -> tuple[str, int, int]:
+    """(the command, where the table starts, where it ends) in README's text; ValueError without markers."""
+    begin = BEGIN.search(text)
+    end = text.find(END, begin.end() if begin else 0)
+    if begin is None or end < 0:
+        raise ValueError(f"README.md has no `<!-- mmsim compare ... -->` ... `{END.strip()}` section")
+    return begin.group(1), begin.end(), end
 
 
-def cell(r: dict) -> str:
-    ws, v, pr = r["workspace"], r["verdict"], r["progress"]
-    margin = f"{1000 * ws['min_margin_m']:.0f} mm"
-    if v["status"] == "ok":
-        return f"ok: {margin}, done in {pr['completed_at_s']:.0f} s"
-    if v["status"] == "violated":
-        return f"**violated**: {ws['violations']} steps, {margin}"
-    reason = v["reason"].split(":")[0] if v["reason"] else ""
-    return f"{v['status']} ({reason}): {margin}, {100 * pr['fraction']:.0f} %"
-
-
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--json", help="also write the rows as JSON")
-    ap.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma-separated, of " + ", ".join(CONTROLLERS))
-    args = ap.parse_args()
-    names = args.controllers.split(",")
-    paths = sorted(str(p) for p in (ROOT / "scenarios").glob("*.toml"))
-    with ProcessPoolExecutor() as pool:
-        rows = list(pool.map(_run, [(p, c) for p in paths for c in names]))
-    print("| scenario | " + " | ".join(names) + " |")
-    print("|---|" + "---|" * len(names))
-    for p in paths:
-        stem = Path(p).stem
-        cells = [cell(r) for c in names for r in rows if r["scenario"] == stem and r["controller"] == c]
-        print(f"| {stem} | " + " | ".join(cells) + " |")
-    if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
+    ap.add_argument("--print", action="store_true", help="print the table; do not rewrite README.md")
+    args = ap.parse_args(argv)
+    text = README.read_text()
+    command, start, end = section(text)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "table.md"
+        argv_ = [sys.executable, "-m", "mmsim", *shlex.split(command)[1:], "--out", str(out)]
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (str(ROOT), os.environ.get("PYTHONPATH"))))}
+        print(f"running: {command} --out {out.name}", file=sys.stderr, flush=True)
+        code = subprocess.run(argv_, cwd=ROOT, env=env, stdout=subprocess.DEVNULL).returncode
+        if code not in (0, 1):
+            print(f"mmsim compare exited with {code}; README.md left as it was", file=sys.stderr)
+            return code
+        table = out.read_text()
+    if args.print:
+        print(table, end="")
+    else:
+        README.write_text(text[:start] + table + text[end:])
+        print(f"README.md: the table of `{command}` written", file=sys.stderr)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,4 +1,4 @@
-"""The `mmsim` command line (also `python -m mmsim`): `run`, `check` and `sweep`.
+"""The `mmsim` command line (also `python -m mmsim`): `run`, `check`, `sweep` and `compare`.
 
 Exit status: 0 success; 1 the workspace was violated or the run failed its task (the reason is the last
 line printed); 2 bad input (usage, a scenario file, a controller that does not exist), with a one-line
@@ -23,6 +23,7 @@ CONTROLLER_HELP = ("guarded (default): the paper's controller with the workspace
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from mmsim.cli.compare_command import add_compare_parser
     from mmsim.cli.video_options import add_video_options
     from mmsim.control.registry import IK_NAMES
 
@@ -76,18 +77,20 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
                        help="run the trials on a Ray cluster (extra `cluster`); a local Ray runtime without ADDRESS")
     controller_options(sweep)
+    add_compare_parser(sub)  # mmsim.cli.compare_command: its own --controllers, --workers, --out, --plot
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     from mmsim.cli.check_command import check
+    from mmsim.cli.compare_command import compare
     from mmsim.cli.run_command import run
     from mmsim.cli.sweep_command import sweep
     from mmsim.errors import MmsimError, ScenarioError, UsageError
 
     args = build_parser().parse_args(argv)
     try:
-        return {"run": run, "check": check, "sweep": sweep}[args.command](args)
+        return {"run": run, "check": check, "sweep": sweep, "compare": compare}[args.command](args)
     except (ScenarioError, UsageError) as err:
         sys.stderr.write(f"mmsim: {err}\n")
         return EXIT_BAD_INPUT

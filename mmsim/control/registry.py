@@ -1,6 +1,7 @@
 """The one place that turns `--controller` and `--ik` choices into objects, and says what went wrong.
 
-A controller is named (`guarded`, `paper`, `printed`) or referenced as `MODULE:CLASS`, where MODULE is a
+A controller is named (`guarded`, `paper`, `printed`, and the baselines `resolved_rate`, `whole_body_mink`)
+or referenced as `MODULE:CLASS`, where MODULE is a
 dotted module name (looked for in the current folder first, then the installed packages) or a path to a
 `.py` file, and CLASS a subclass of `mmsim.control.Controller`. Every problem is a `UsageError` with one
 line (the command line exits with 2).
@@ -24,6 +25,9 @@ from mmsim.errors import UsageError
 CONTROLLERS: dict[str, type[Controller]] = {
     "guarded": GuardedController, "paper": PaperController, "printed": PrintedController}
 IK_NAMES = ("analytic", "mink", "both")
+# The baselines' short names, imported only when named (the mink one needs MuJoCo, which this module does not).
+BASELINES = {"resolved_rate": "mmsim.control.resolved_rate:ResolvedRateController",
+             "whole_body_mink": "mmsim.control.whole_body_mink:WholeBodyMinkController"}
 
 
 def controller_class(spec: str | type[Controller]) -> type[Controller]:
@@ -34,8 +38,9 @@ def controller_class(spec: str | type[Controller]) -> type[Controller]:
         return spec
     if spec in CONTROLLERS:
         return CONTROLLERS[spec]
+    spec = BASELINES.get(spec, spec)
     if ":" not in spec:
-        raise UsageError(f"unknown controller {spec!r}; one of {', '.join(CONTROLLERS)} or MODULE:CLASS "
+        raise UsageError(f"unknown controller {spec!r}; one of {', '.join((*CONTROLLERS, *BASELINES))} or MODULE:CLASS "
                          "(a subclass of mmsim.control.Controller)")
     module_name, _, class_name = spec.rpartition(":")
     module = _import(module_name, spec)
@@ -57,7 +62,8 @@ def controller_name(spec: str | type[Controller]) -> str:
     for name, cls in CONTROLLERS.items():
         if cls is spec:
             return name
-    return f"{spec.__module__}:{spec.__qualname__}"
+    reference = f"{spec.__module__}:{spec.__qualname__}"
+    return next((name for name, ref in BASELINES.items() if ref == reference), reference)
 
 
 def _import(module_name: str, spec: str):

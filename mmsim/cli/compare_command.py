@@ -1,0 +1,120 @@
+"""`mmsim compare [SCENARIO ...] --controllers A,B,...`: every scenario under every controller, in worker
+processes, the table of their outcomes (printed, and `--out` as Markdown, CSV or JSON), and `--plot`.
+
+Everything is checked before anything runs (exit 2, one line): the scenarios (each loaded and checked
+against the robot), the controllers, the IK, the outputs' extensions and folders, matplotlib for `--plot`.
+The exit status is the worst verdict's, as for `mmsim check`: 0 when every run held and completed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from mmsim.cli.common import check_output, positive_float, positive_int, say_why, sigterm_as_interrupt
+from mmsim.terminal import ProgressLine
+
+DEFAULT_CONTROLLERS = "printed,paper,guarded"
+
+
+def add_compare_parser(sub) -> None:
+    from mmsim.control.registry import IK_NAMES
+
+    p = sub.add_parser("compare", help="every scenario under every controller: a table and a picture",
+                       description="Run every scenario named (default: those `mmsim check` runs) under every "
+                       "controller, in worker processes, and tabulate the verdicts, violating steps, worst "
+                       "excursion or smallest margin, path error and completion time. Exit status: the worst "
+                       "verdict's (0 only when every run held the workspace and completed its path).")
+    p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                   help="scenario files or shipped names (default: the checkout's scenarios/ inside an mmsim "
+                   "checkout, else the installed ones)")
+    p.add_argument("--controllers", default=DEFAULT_CONTROLLERS, metavar="A,B,...",
+                   help="comma-separated: guarded, paper, printed, resolved_rate, whole_body_mink or MODULE:CLASS "
+                   f"(default {DEFAULT_CONTROLLERS})")
+    p.add_argument("--ik", choices=IK_NAMES, default="analytic",
+                   help="the arm's IK in every run, as for `mmsim run` (default analytic)")
+    p.add_argument("--duration", type=positive_float, metavar="S",
+                   help="simulated seconds of every run (default: each scenario's duration)")
+    p.add_argument("--workers", type=positive_int, metavar="K", help="worker processes (default: the number of CPUs)")
+    p.add_argument("--out", metavar="TABLE.md|.csv|.json",
+                   help="write the table; the extension decides the format (JSON holds every run's series too)")
+    p.add_argument("--plot", metavar="OUT.png|.pdf|.svg",
+                   help="one row per scenario: the shoulder-wrist distance against [P_min, P_max] and the path "
+                   "error over time, per controller (needs matplotlib)")
+
+
+def _controllers(text: str) -> list[str]:
+    from mmsim.errors import UsageError
+
+    names = [n.strip() for n in text.split(",")]
+    if not all(names):
+        raise UsageError(f"--controllers {text}: an empty name (a comma too many?)")
+    return names
+
+
+def compare(args: argparse.Namespace) -> int:
+    from mmsim.cli.check_command import _shown
+    from mmsim.compare import check_controllers, compare as run_compare, verdict_of
+    from mmsim.control.registry import check_ik
+    from mmsim.errors import UsageError
+    from mmsim.output.compare_table import markdown, render, table_format
+    from mmsim.output.files import write_atomic
+    from mmsim.scenario.loader import load_scenario, with_overrides
+    from mmsim.scenario.shipped import scenario_dir, scenario_files
+    from mmsim.sim.runner import Runner
+
+    controllers = _controllers(args.controllers)
+    check_controllers(controllers)
+    check_ik(args.ik)
+    fmt = None
+    if args.out:
+        fmt = table_format(args.out)
+        check_output(args.out, "--out")
+    if args.plot:
+        from mmsim.output.plotting import check_plot_output
+
+        check_plot_output(args.plot)
+        check_output(args.plot, "--plot")
+    paths = list(args.scenarios)
+    if not paths:
+        folder = scenario_dir()
+        paths = scenario_files(folder)
+        if not paths:
+            raise UsageError(f"no scenario files (*.toml) in {folder}")
+        print(f"mmsim: comparing {len(paths)} scenarios in {_shown(folder)}", flush=True)
+    scenarios = [with_overrides(load_scenario(p), duration=args.duration) for p in paths]
+    names = [sc.name for sc in scenarios]
+    if len(set(names)) < len(names):
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise UsageError(f"scenario {twice[0]} is named twice (each scenario is a row of the table)")
+    for sc in scenarios:  # the robot can do each one (the runs' own check, made here before any runs)
+        Runner(sc)
+
+    n = len(scenarios) * len(controllers)
+    bar = ProgressLine(lambda done, total: f"compare: {done:.0f} / {total:.0f} runs")
+    sigterm_as_interrupt()
+    wall0 = time.perf_counter()
+    try:
+        rows = run_compare(scenarios, controllers, ik=args.ik, workers=args.workers, progress=bar)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - wall0
+    verdict = verdict_of(rows)
+    print(markdown(rows), end="")
+    failed = [r for r in rows if r["verdict"]["status"] != "ok"]
+    print(f"compare: {len(scenarios)} scenarios x {len(controllers)} controllers [ik {args.ik}]: "
+          f"{n - len(failed)} of {n} runs held and completed; {wall:.1f} s wall")
+    payload = {"scenarios": names, "controllers": controllers, "ik": args.ik, "duration_s": args.duration,
+               "wall_time_s": wall, "exit_status": verdict.exit_status, "verdict": verdict.as_dict(), "runs": rows}
+    if args.out:
+        text = render(payload, fmt)
+        write_atomic(args.out, lambda f: f.write(text.encode()))
+    if args.plot:
+        from mmsim.output.compare_plot import plot_compare
+
+        plot_compare(payload, args.plot)
+    if failed:
+        first = next(r for r in rows if r["verdict"]["status"] == verdict.status)
+        say_why(verdict, who=f"{len(failed)} of {n} runs failed; worst: {first['scenario']} under "
+                f"{first['controller']}: ")
+    return verdict.exit_status
