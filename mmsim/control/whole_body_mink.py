@@ -266,7 +266,8 @@ class WholeBodyMinkController(Controller):
         cmd, v_lat = self.command_of(observation, sol.v)
         self.unicycle.previous = (cmd.v_B, cmd.omega_B)
         dq = sol.v * self.dt
-        active = any(np.any(lim.last.G @ dq >= lim.last.h - ACTIVE_TOL) for lim in (self.band, self.cylinder))
+        active = any(lim.last is not None and np.any(lim.last.G @ dq >= lim.last.h - ACTIVE_TOL)
+                     for lim in (self.band, self.cylinder))
         self.s_A = min(self.path.s_end, self.s_A + sol.s_A_dot * self.dt)
         telemetry = (self.s_A, sol.s_A_dot, *sol.r_Ad.tolist(), *sol.r_A.tolist(), sol.rho_A, cmd.v_B, cmd.omega_B,
                      v_lat, *cmd.q_dot, float(active), float(sol.relaxed))

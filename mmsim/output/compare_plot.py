@@ -16,7 +16,7 @@ import numpy as np
 from mmsim.output.files import write_atomic
 from mmsim.output.plotting import check_plot_output, plot_format
 
-ROW_HEIGHT_IN, WIDTH_IN = 2.4, 15.0
+ROW_HEIGHT_IN, WIDTH_IN, TITLE_IN = 2.4, 15.0, 0.8
 MIN_PATH_ERROR_M = 1e-4  # the log axis' floor [m]
 BOUND_STYLE = dict(color="0.3", lw=1.0, ls="--")
 
@@ -42,8 +42,11 @@ def plot_compare(payload: dict, out: str, dpi: int = 100) -> str:
     scenarios = list(dict.fromkeys(r["scenario"] for r in runs))
     controllers = list(dict.fromkeys(r["controller"] for r in runs))
     colour = {c: f"C{i % 10}" for i, c in enumerate(controllers)}
-    fig = Figure(figsize=(WIDTH_IN, ROW_HEIGHT_IN * len(scenarios) + 0.8), layout="constrained")
+    height = ROW_HEIGHT_IN * len(scenarios) + TITLE_IN
+    fig = Figure(figsize=(WIDTH_IN, height))  # fixed margins: a layout engine redraws the figure several times
     FigureCanvasAgg(fig)
+    fig.subplots_adjust(left=0.05, right=0.83, top=1.0 - TITLE_IN / height, bottom=0.5 / height, wspace=0.15,
+                        hspace=0.35)
     axes = fig.subplots(len(scenarios), 2, squeeze=False, gridspec_kw={"width_ratios": (3, 2)})
     for (left, right), name in zip(axes, scenarios):
         rows = [r for r in runs if r["scenario"] == name]
@@ -51,8 +54,8 @@ def plot_compare(payload: dict, out: str, dpi: int = 100) -> str:
             series, c = r["series"], colour[r["controller"]]
             lo, hi = np.asarray(series["P_lo_m"]), np.asarray(series["P_hi_m"])
             t = np.arange(lo.size) * series["dt_s"]
-            left.fill_between(t, lo, hi, color=c, alpha=0.35, lw=0.0, step="post")
-            left.plot(t, 0.5 * (lo + hi), color=c, lw=0.8, drawstyle="steps-post")
+            left.fill_between(t, lo, hi, color=c, alpha=0.35, lw=0.0)
+            left.plot(t, 0.5 * (lo + hi), color=c, lw=0.8)
             err = np.maximum(np.asarray(series["path_error_m"]), MIN_PATH_ERROR_M)
             right.plot(np.arange(err.size) * series["dt_s"], 1000 * err, color=c, lw=1.0, label=verdict_label(r))
         bounds = [(r["P_min_m"], r["P_max_m"]) for r in rows if r.get("P_min_m") is not None]
@@ -68,6 +71,7 @@ def plot_compare(payload: dict, out: str, dpi: int = 100) -> str:
     for ax in axes[-1]:
         ax.set_xlabel("simulated time [s]")
     ik = payload.get("ik", "analytic")
-    fig.suptitle(f"mmsim compare: {len(scenarios)} scenarios, {len(controllers)} controllers (ik {ik})")
+    fig.suptitle(f"mmsim compare: {len(scenarios)} scenarios, {len(controllers)} controllers (ik {ik})",
+                 y=1.0 - 0.25 / height, va="top")
     write_atomic(out, lambda f: fig.savefig(f, format=fmt, dpi=dpi))
     return out
