@@ -6,9 +6,11 @@ numbers: regenerating all of it takes minutes, `python benchmarks/compare_contro
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
+import operator
 import re
 import shlex
 import sys
@@ -18,6 +20,7 @@ import pytest
 
 from mmsim.cli import main
 from mmsim.compare import SERIES_DT_S, compare, controller_labels, run_cell, verdict_of
+from mmsim.parallel import run_parallel
 from mmsim.output.compare_table import CSV_COLUMNS, markdown, path_error_cell, workspace_cell
 from mmsim.scenario.loader import load_scenario, with_overrides
 from mmsim.sim.runner import Runner
@@ -41,7 +44,8 @@ def short_path(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def scenarios(short_path):
-    return [load_scenario(short_path), with_overrides(load_scenario("figure_eight"), duration=EIGHT_S)]
+    # the longer one (8 s) second: compare runs it first, and must put its rows back in this order
+    return [with_overrides(load_scenario("figure_eight"), duration=EIGHT_S), load_scenario(short_path)]
 
 
 @pytest.fixture(scope="module")
@@ -49,6 +53,14 @@ def compared(scenarios):
     calls = []
     rows = compare(scenarios, CONTROLLERS, workers=2, progress=lambda done, total: calls.append((done, total)))
     return rows, calls
+
+
+def test_run_parallel_gives_the_results_in_the_tasks_order():
+    """The first task takes the longest, so the others finish before it in the second worker."""
+    tasks = [(range(2_000_000), 0), (range(10), 1), (range(10), 2)]
+    expected = [n * (n - 1) // 2 + k for n, k in ((2_000_000, 0), (10, 1), (10, 2))]
+    assert run_parallel(functools.reduce, operator.add, tasks, workers=2) == expected
+    assert run_parallel(functools.reduce, operator.add, tasks[1:], workers=1) == expected[1:]
 
 
 def test_the_rows_are_the_runs_own_measurements_in_the_order_asked(scenarios, compared):
