@@ -134,6 +134,20 @@ def test_the_command_is_the_solved_motion_with_nothing_lateral(robot):
     assert wrist_velocity @ np.array([-s, c, 0.0]) > 0.1 * g.v_A0  # the wrist does move sideways
 
 
+def test_the_base_speed_window_follows_the_last_command(robot):
+    """v_B and omega_B solved within the acceleration limits of the previous tick's command, whatever the
+    task asks (here a reference 0.3 m ahead of the wrist)."""
+    obs = observe((0.0, 0.0, 0.0), HOME_Q)
+    ctl = WholeBodyMinkController(make_setup(robot, Line((0.85, -0.15, 0.95), (3.85, -0.15, 0.95))))
+    ctl.reset(obs)
+    lim, dt = robot.limits, ctl.dt
+    for previous in ((0.0, 0.0), (0.3, 0.2), (-0.2, -0.4)):
+        ctl.unicycle.previous = previous
+        cmd, _ = ctl.command_of(obs, ctl.solve_at(obs).v)
+        assert abs(cmd.v_B - previous[0]) <= lim.accel_max * dt + 1e-9
+        assert abs(cmd.omega_B - previous[1]) <= lim.alpha_max * dt + 1e-9
+
+
 @pytest.fixture(scope="module")
 def held():
     """base_stuck with its 8 s hold moved to the start (from 1 s), 8 s: the arm stretches into the band's

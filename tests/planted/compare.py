@@ -31,7 +31,7 @@ PLANTS = [
     Plant("the base's acceleration not limited", WB,
           "v_lo, v_hi = max(-lim.v_max, v - lim.accel_max * dt), min(lim.v_max, v + lim.accel_max * dt)",
           "v_lo, v_hi = -lim.v_max, lim.v_max",
-          (f"{WB_TESTS}::test_the_base_command_keeps_the_unicycles_speed_and_acceleration",)),
+          (f"{WB_TESTS}::test_the_base_speed_window_follows_the_last_command",)),
     Plant("the reference does not wait for the wrist (eq. 9 without rho_A)", WB,
           "s_A_dot = self.speed_law.eq9(1.0, rho_A,", "s_A_dot = self.speed_law.eq9(1.0, 0.0,",
           (f"{WB_TESTS}::test_the_command_is_the_solved_motion_with_nothing_lateral",)),
