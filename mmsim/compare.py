@@ -93,6 +93,7 @@ def run_cell(scenarios: Sequence[Scenario], index: int, spec: str, label: str, i
             "completed": pr["completed"], "completed_at_s": pr["completed_at_s"], "progress_fraction": pr["fraction"],
             "max_rho_A_m": tr["max_rho_A_m"], "sim_time_s": s["sim_time_s"], "physics_steps": s["physics_steps"],
             "P_min_m": ws["P_min_m"], "P_max_m": ws["P_max_m"], "wall_time_s": time.perf_counter() - wall0,
+            "ik_max_difference_rad_s": s.get("ik_difference", {}).get("max_rad_s"),  # --ik both only
             "series": {"dt_s": SERIES_DT_S,
                        "P_lo_m": _binned(result.P_step, per_bin_steps, np.minimum),
                        "P_hi_m": _binned(result.P_step, per_bin_steps, np.maximum),

@@ -125,7 +125,7 @@ def test_help_explains_every_flag():
 
     parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    assert set(sub.choices) == {"run", "check", "sweep"}
+    assert set(sub.choices) == {"run", "check", "sweep", "compare"}
     for name, p in sub.choices.items():
         for action in p._actions:
             if action.option_strings and action.dest != "help":

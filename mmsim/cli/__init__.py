@@ -19,6 +19,7 @@ from mmsim.cli.recording_options import add_recording_options
 CONTROLLER_HELP = ("guarded (default): the paper's controller with the workspace safety filter, the reference "
                    "governor and separation regulation; paper: the paper's algorithm with its printed errors "
                    "corrected (docs/paper.md); printed: the algorithm exactly as printed, errors included; "
+                   "resolved_rate, whole_body_mink: the baselines of docs/controllers.md; "
                    "MODULE:CLASS: your own subclass of mmsim.control.Controller (docs/controllers.md)")
 
 

@@ -9,7 +9,8 @@ the workspace and completion of each run, then its path error. A cell of the fir
     **incomplete**: margin 12 mm, 57 %      any other status: the smallest margin and the share of the path
 
 and of the second `max 18.2 / RMS 6.1 mm`: the 3-D distance of the actual wrist to the desired path. CSV
-is one line per run with every number in SI units; JSON is the whole payload (rows with their series).
+is one line per run with every number in SI units (with `--ik both`, mink's largest difference from the
+analytic joint rates); JSON is the whole payload (rows with their series).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import os
 FORMATS = {".md": "markdown", ".csv": "csv", ".json": "json"}
 CSV_COLUMNS = ("scenario", "controller", "spec", "ik", "status", "reason", "at_s", "violations", "min_margin_m",
                "worst_excursion_m", "max_path_error_m", "rms_path_error_m", "completed", "completed_at_s",
-               "progress_fraction", "sim_time_s", "wall_time_s")
+               "progress_fraction", "sim_time_s", "wall_time_s", "ik_max_difference_rad_s")
 WORKSPACE_TITLE = "Workspace and completion"
 PATH_ERROR_TITLE = "Path error (max / RMS)"
 
