@@ -1,6 +1,6 @@
 """Write the hard-case corpus of tests/test_hard_cases.py as scenario files, for `mmsim compare`.
 
-    python benchmarks/hard_cases.py hard/          # then: mmsim compare hard/*.toml --controllers guarded,whole_body_mink
+    python benchmarks/hard_cases.py hard/     # then: mmsim compare hard/*.toml --controllers guarded,whole_body_mink
 
 Each case becomes FOLDER/<case>.toml (the folder is created; files there of the same names are replaced).
 """

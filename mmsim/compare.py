@@ -12,7 +12,6 @@ over its physics steps (so an excursion of one step still shows) and the largest
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 
@@ -55,10 +54,6 @@ def _binned(a: np.ndarray, n: int, fn) -> list[float]:
         return []
     edges = np.arange(0, a.size, n)
     return np.round(fn.reduceat(a.astype(np.float64), edges), SERIES_DECIMALS).tolist()
-
-
-def _num(x) -> float | None:
-    return float(x) if x is not None and math.isfinite(x) else None
 
 
 def run_cell(scenarios: Sequence[Scenario], index: int, spec: str, label: str, ik: str,

@@ -148,6 +148,30 @@ def test_the_base_speed_window_follows_the_last_command(robot):
         assert abs(cmd.omega_B - previous[1]) <= lim.alpha_max * dt + 1e-9
 
 
+def test_outside_the_band_with_no_way_back_in_one_tick_it_gets_no_worse(robot):
+    """The arm 0.02 rad short of straight (P beyond P_max - margin, where P hardly changes with q3): the
+    barrier cannot be met within j3's speed limit, so it is relaxed, and the step does not lengthen P."""
+    from mmsim.model.workspace import dextrous_shell
+
+    q = HOME_Q.copy()
+    q[2] = dextrous_shell(robot.geometry).q3_straight + 0.02
+    obs = observe((0.0, 0.0, 0.0), q)
+    data = mujoco.MjData(robot.model)
+    qpos = np.zeros(robot.model.nq)
+    qpos[robot.qpos_adr[:3]], qpos[robot.qpos_adr[3:]] = obs.base_pose, obs.arm_q
+    e = _sites(robot, data, qpos)
+    wrist = data.site_xpos[robot.site_wrist].copy()
+    assert e @ e > (0.84 - Guard().margin) ** 2  # outside the guard's band
+    ctl = WholeBodyMinkController(make_setup(robot, Line(tuple(wrist), tuple(wrist + (1.0, 0.0, 0.0)))))
+    ctl.reset(obs)
+    sol = ctl.solve_at(obs)
+    assert sol.relaxed
+    stepped = qpos.copy()
+    stepped[robot.qpos_adr] += sol.v[robot.dof_adr] * ctl.dt
+    after = _sites(robot, data, stepped)
+    assert after @ after <= e @ e + 1e-9
+
+
 @pytest.fixture(scope="module")
 def held():
     """base_stuck with its 8 s hold moved to the start (from 1 s), 8 s: the arm stretches into the band's

@@ -56,6 +56,7 @@ MIN_PATH_SPEED = 1e-9  # |r_A'| floor in eq. (9) [m per path unit]
 WRIST_HOLD_GAIN = 5.0  # [1/s] the commanded hold of j4..j6 on their start angles
 ACTIVE_TOL = 1e-9  # a row within this of its bound [m, rad] counts as active
 QP_SOLVER = "daqp"
+QP_DAMPING = 1e-12  # mink's global Levenberg-Marquardt damping [unitless]: conditioning only
 
 
 class TickSolution(NamedTuple):
@@ -223,15 +224,15 @@ class WholeBodyMinkController(Controller):
 
     def solve(self) -> tuple[np.ndarray, bool]:
         """(v (nv,) [m/s, rad/s], relaxed): the QP of the module docstring at the posed configuration."""
-        for relaxed in (False, True):
-            self.band.relaxed = self.cylinder.relaxed = relaxed
-            try:
-                return mink.solve_ik(self.configuration, self.tasks, self.dt, solver=QP_SOLVER, damping=1e-12,
-                                     limits=self.limits, constraints=self.constraints), relaxed
-            except mink.NoSolutionFound:
-                if relaxed:
-                    raise
-        raise AssertionError("unreachable")
+        try:
+            return self._solve(relaxed=False), False
+        except mink.NoSolutionFound:  # the barriers cannot all be met within the joints' limits (a push)
+            return self._solve(relaxed=True), True
+
+    def _solve(self, relaxed: bool) -> np.ndarray:
+        self.band.relaxed = self.cylinder.relaxed = relaxed
+        return mink.solve_ik(self.configuration, self.tasks, self.dt, solver=QP_SOLVER, damping=QP_DAMPING,
+                             limits=self.limits, constraints=self.constraints)
 
     def solve_at(self, observation: Observation) -> TickSolution:
         """The gripper reference's rate (eq. 9), the wrist's task and the QP's velocities at an observation
