@@ -337,11 +337,14 @@ def test_cli_sweep_of_the_paper_controller_violates(tmp_path, capsys):
 
 
 def test_cli_sweep_exit_3_for_a_fault(tmp_path):
-    path = tmp_path / "fault.toml"
-    push = "\n[[disturbances]]\ntype = 'push'\nstart = 1.0\nend = 1.5\nbody = 'link6'\nforce = [1e13, 0, 0]\n"
-    path.write_text((ROOT / "scenarios" / "line.toml").read_text() + push)
+    from test_verdicts import NAN_AFTER_1_S
+
+    module = tmp_path / "nan_after.py"
+    module.write_text(NAN_AFTER_1_S)
+    path = ROOT / "scenarios" / "line.toml"
     out = tmp_path / "trials.json"
-    assert main(["sweep", str(path), "--trials", "1", "--workers", "1", "--duration", "3", "--out", str(out)]) == 3
+    assert main(["sweep", str(path), "--trials", "1", "--workers", "1", "--duration", "3", "--out", str(out),
+                 "--controller", f"{module}:NaNAfter1s"]) == 3
     (row,) = json.loads(out.read_text())["trials"]
     assert row["verdict"]["status"] == "fault" and "simulation fault at t = 1.0" in row["verdict"]["reason"]
     assert row["violations"] == 0

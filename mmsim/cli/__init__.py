@@ -1,4 +1,4 @@
-"""Layer 8, the `mmsim` command line (also `python -m mmsim`): `run`, `check` and `sweep`.
+"""Layer 8, the `mmsim` command line (also `python -m mmsim`): `run`, `check`, `sweep` and `compare`.
 
 Exit status (`mmsim.errors`): 0 success; 1 the workspace was violated or the run failed its task (the reason
 is the last line printed); 2 bad input (usage, a scenario file, a controller that does not exist, a missing
@@ -20,10 +20,12 @@ from mmsim.cli.recording_options import add_recording_options
 CONTROLLER_HELP = ("guarded (default): the paper's controller with the workspace safety filter, the reference "
                    "governor and separation regulation; paper: the paper's algorithm with its printed errors "
                    "corrected (docs/paper.md); printed: the algorithm exactly as printed, errors included; "
+                   "resolved_rate, whole_body_mink: the baselines of docs/controllers.md; "
                    "MODULE:CLASS: your own subclass of mmsim.control.Controller (docs/controllers.md)")
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from mmsim.cli.compare_command import add_compare_parser
     from mmsim.cli.video_options import add_video_options
     from mmsim.control.registry import IK_NAMES
 
@@ -80,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
                        help="run the trials on a Ray cluster (extra `cluster`); a local Ray runtime without ADDRESS")
     controller_options(sweep)
+    add_compare_parser(sub)  # mmsim.cli.compare_command: its own --controllers, --workers, --out, --plot
     return parser
 
 
@@ -107,7 +110,8 @@ def _dispatch(args: argparse.Namespace) -> int:
 
     check_mujoco_gl(getattr(args, "video", None) is not None, warn)  # before anything imports mujoco
     from mmsim.cli.check_command import check
+    from mmsim.cli.compare_command import compare
     from mmsim.cli.run_command import run
     from mmsim.cli.sweep_command import sweep
 
-    return {"run": run, "check": check, "sweep": sweep}[args.command](args)
+    return {"run": run, "check": check, "sweep": sweep, "compare": compare}[args.command](args)
