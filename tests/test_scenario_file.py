@@ -191,14 +191,14 @@ PUSH = '[[disturbances]]\ntype = "push"\nstart = 1.0\nend = 2.0\nbody = "{}"\nfo
 # id: (sections to replace, expected field, a fragment of the message)
 REJECTIONS = {
     "toml_syntax": ({"top": 'name = "unterminated\n'}, "", "line 1"),
-    "unknown_top_key": ({"top": "durration = 3\n"}, "durration", "allowed keys here: completion_tolerance"),
+    "unknown_top_key": ({"top": "durration = 3\n"}, "durration", "allowed keys here: check, completion_tolerance"),
     "unknown_rates_key": ({"rates": "[rates]\nsim_step = 0.001\n"}, "rates.sim_step",
                           "ctrl_dt, log_dt, sim_dt"),
     "unknown_path_key": ({"path": BASE["path"] + "z = 1.0\n"}, "path.z", "end, start, type"),
     "unknown_start_key": ({"start": "[start]\nyaw = 1\n"}, "start.yaw", "arm_deg"),
     "unknown_gains_key": ({"gains": "[gains]\nk_a = 1\n"}, "gains.k_a", "k_A"),
     "unknown_table_did_you_mean": ({"gains": "[gain]\nk_A = 4.0\n"}, "gain",
-                                   "unknown key; did you mean 'gains'? allowed keys here: completion_tolerance"),
+                                   "unknown key; did you mean 'gains'? allowed keys here: check, completion_tolerance"),
     "unknown_key_did_you_mean": ({"rates": "[rates]\nsimdt = 0.001\n"}, "rates.simdt",
                                  "unknown key; did you mean 'sim_dt'? allowed keys here: ctrl_dt"),
     "unknown_key_nothing_close": ({"top": 'name = "case"\nduration = 20.0\nzzz = 1\n'}, "zzz",

@@ -20,6 +20,7 @@ from mmsim.errors import PathError, ScenarioError
 from mmsim.model.spec import ARM_BODIES, ARM_JOINTS
 from mmsim.paths import Arc, FigureEight, Line, Path, Polyline, Sine, Spline
 from mmsim.scenario import shipped
+from mmsim.scenario.check_table import parse_check
 from mmsim.scenario.toml_table import REQUIRED, Table, numbers
 from mmsim.scenario.types import (ActuatorWeakness, BaseHold, Disturbance, Gains, Guard, Obstacle, OdometryNoise,
                                   Push, Rates, Scenario, Start, Sweep, Workspace)
@@ -199,7 +200,7 @@ def _sweep(t: Table) -> Sweep:
 
 _TOP_KEYS = ("name", "description", "duration", "seed", "completion_tolerance", "on_path_tolerance",
              "stall_timeout", "rates", "path", "start", "gains", "workspace", "guard", "disturbances",
-             "obstacles", "sweep")
+             "obstacles", "sweep", "check")
 
 
 def parse_scenario(text: str, source: str) -> Scenario:
@@ -213,9 +214,9 @@ def parse_scenario(text: str, source: str) -> Scenario:
     rates = _rates(top.sub("rates", None))
     gains = _gains(top.sub("gains", None), rates)
     path = _path(top.sub("path", None, required=True))
+    duration = top.num("duration", d["duration"], gt=0.0, le=MAX_DURATION_S)
     return Scenario(
-        name=top.text("name", FilePath(source).stem), source=source, path=path,
-        duration=top.num("duration", d["duration"], gt=0.0, le=MAX_DURATION_S),
+        name=top.text("name", FilePath(source).stem), source=source, path=path, duration=duration,
         seed=top.integer("seed", d["seed"], ge=0), description=top.text("description", ""),
         start=_start(top.sub("start", ("base", "arm_deg", "base_reference", "s_A")), path),
         gains=gains, workspace=_workspace(top.sub("workspace", None)), rates=rates,
@@ -225,7 +226,7 @@ def parse_scenario(text: str, source: str) -> Scenario:
         completion_tolerance=top.num("completion_tolerance", d["completion_tolerance"], gt=0.0),
         on_path_tolerance=top.num("on_path_tolerance", d["on_path_tolerance"], gt=0.0),
         stall_timeout=top.num("stall_timeout", d["stall_timeout"], gt=0.0, le=MAX_DURATION_S),
-        sweep=_sweep(top.sub("sweep", None)))
+        sweep=_sweep(top.sub("sweep", None)), check=parse_check(top.sub("check", None), duration, MAX_DURATION_S))
 
 
 def read_scenario(path: str | os.PathLike) -> Scenario:

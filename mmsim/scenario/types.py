@@ -198,6 +198,24 @@ class Sweep:
 
 
 @dataclasses.dataclass(frozen=True)
+class Check:
+    """How `mmsim check`, `pytest --mmsim` and `mmsim.testing.assert_holds` judge a run of the scenario (its
+    [check] table); their own options, where given, take precedence over these.
+
+    A run holds when the workspace held at every physics step and nothing faulted, and, with complete, the
+    path was completed, and, with max_path_error_m, the wrist stayed within that 3-D distance of the path
+    from after_s of simulated time on.
+    """
+
+    controller: str = "guarded"  # a name or MODULE:CLASS; a file's path is made relative to the scenario's folder
+    ik: str = "analytic"
+    duration: float | None = None  # [s] how long to run; None: the scenario's duration
+    complete: bool = True
+    max_path_error_m: float | None = None  # [m] None: no bound on the path error
+    after_s: float = 0.0  # [s] the path error is bounded from this simulated time on
+
+
+@dataclasses.dataclass(frozen=True)
 class Scenario:
     name: str
     source: str  # the file it came from ("" when built in code)
@@ -216,6 +234,7 @@ class Scenario:
     on_path_tolerance: float = 0.10  # [m] the wrist counts as on the path this close to it (progress)
     stall_timeout: float = 10.0  # [s] no progress this long, with nothing holding the robot, ends the run
     sweep: Sweep = Sweep()
+    check: Check = Check()
 
     def windows(self) -> tuple:
         """The disturbances and the timed obstacles: everything that acts in a window of time."""
