@@ -57,11 +57,15 @@ def build_parser() -> argparse.ArgumentParser:
     check = sub.add_parser("check", help="run scenarios and fail if any violates the workspace",
                            description="Run the scenarios named, or else every one in the checkout's scenarios/ "
                            "(inside an mmsim checkout) or the installed ones; exit 1 if any violates the "
-                           "workspace or does not complete its path.")
+                           "workspace or does not complete its path. Each scenario's [check] table sets its "
+                           "controller, IK, duration and limits (scenarios/README.md); the flags override it.")
     check.add_argument("scenarios", nargs="*", metavar="SCENARIO",
                        help="scenario files or shipped names (default: every scenario in the checkout's "
                        "scenarios/ when run inside an mmsim checkout, else the installed ones)")
     controller_options(check)
+    check.set_defaults(controller=None, ik=None)  # not given: each scenario's [check] table (default guarded, analytic)
+    check.add_argument("--junit", metavar="REPORT.xml", help="write a JUnit XML report, a test case a scenario "
+                       "(for CI: GitLab, GitHub, Jenkins)")
 
     sweep = sub.add_parser("sweep", help="randomized trials of one scenario",
                            description="Randomized trials over the ranges the scenario's [sweep] table declares.")
@@ -75,6 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "worst rho_A, failing trials marked with their reason (needs matplotlib)")
     sweep.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
                        help="run the trials on a Ray cluster (extra `cluster`); a local Ray runtime without ADDRESS")
+    sweep.add_argument("--junit", metavar="REPORT.xml", help="write a JUnit XML report, a test case a trial")
     controller_options(sweep)
     return parser
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
-from mmsim.cli.common import EXIT_INTERRUPTED, say_why, sigterm_as_interrupt
-from mmsim.output.verdict import worst
+from mmsim.cli.common import EXIT_INTERRUPTED, check_output, sigterm_as_interrupt
 
 
 def shipped_scenarios() -> list[Path]:
@@ -28,12 +28,30 @@ def _shown(folder: Path) -> str:
     return os.path.join(str(folder), "")
 
 
-def check(args: argparse.Namespace) -> int:
-    from mmsim.errors import UsageError
-    from mmsim.scenario.loader import load_scenario, with_overrides
-    from mmsim.scenario.shipped import scenario_dir, scenario_files
-    from mmsim.sim.runner import Runner
+def closing_line(names: list[str], outcomes: list) -> str:
+    """How many of the scenarios (names) held, and which did not and how; outcomes: those run, in order."""
+    n, held = len(names), sum(o.held for o in outcomes)
+    line = f"mmsim: {held} of {n} scenario{'s' * (n != 1)} held"
+    failed = [f"{name} ({o.failure})" for name, o in zip(names, outcomes) if not o.held]
+    if len(failed) == 1:
+        line += f"; {failed[0].replace(' (', ' did not (', 1)}"
+    elif failed:
+        line += f"; {', '.join(failed[:-1])} and {failed[-1]} did not"
+    if len(outcomes) < n:
+        line += f"; {n - len(outcomes)} not run"
+    return line
 
+
+def check(args: argparse.Namespace) -> int:
+    import dataclasses
+    import time
+
+    from mmsim.errors import UsageError
+    from mmsim.scenario.loader import load_scenario
+    from mmsim.scenario.shipped import scenario_dir, scenario_files
+    from mmsim.testing import check_settings, judge, runner_for, worst_failure
+
+    check_output(args.junit, "--junit")
     paths = list(args.scenarios)
     if not paths:  # the checkout's scenarios/ or the installed ones: say which
         folder = scenario_dir()
@@ -42,25 +60,35 @@ def check(args: argparse.Namespace) -> int:
             raise UsageError(f"no scenario files (*.toml) in {folder}")
         n = len(paths)
         print(f"mmsim: checking {n} scenario{'s' * (n != 1)} in {_shown(folder)}", flush=True)
-    scenarios = [with_overrides(load_scenario(p), duration=args.duration) for p in paths]  # all, before running
-    runners = [Runner(sc, controller=args.controller, ik=args.ik) for sc in scenarios]  # every input checked first
+    scenarios = [load_scenario(p) for p in paths]  # all, before running
+    # Each scenario's [check] table, the flags in its place where given; every input checked first.
+    checks = [check_settings(sc, controller=args.controller, ik=args.ik, duration=args.duration) for sc in scenarios]
+    runners = [runner_for(sc, c) for sc, c in zip(scenarios, checks)]
     sigterm_as_interrupt()
-    verdicts = []
-    for sc, runner in zip(scenarios, runners):
-        result = runner.run()
-        summary, v = result.summary(), result.verdict
-        verdicts.append(v)
+    started = time.time()
+    outcomes = []
+    for sc, runner, settings in zip(scenarios, runners, checks):
+        outcome = judge(runner.run(), settings)
+        outcomes.append(outcome)
+        summary, v = outcome.result.summary(), outcome.result.verdict
         ws, pr = summary["workspace"], summary["progress"]
         margin = "n/a" if ws["min_margin_m"] is None else f"{ws['min_margin_m'] * 1000:7.1f} mm"
-        word = "ok" if v.status == "ok" else v.status.upper()
+        word = "ok" if outcome.held else outcome.failure.upper()
         print(f"{word:11s} {sc.name:16s} violations {ws['violations']:6d}  min margin {margin}  "
               f"path {100 * pr['fraction']:5.1f} %  {summary['sim_time_s']:6.1f} s")
-        if v.status != "ok":
-            print(f"            {v.reason}")
+        if not outcome.held:
+            print(f"            {outcome.reason}")
         if v.exit_status == EXIT_INTERRUPTED:
             break
-    total = worst(verdicts)
-    failed = sum(1 for v in verdicts if v.status != "ok")
-    if failed:
-        say_why(total, who=f"{failed} of {len(scenarios)} scenarios failed; worst: ")
-    return total.exit_status
+    if args.junit:
+        from mmsim.output.junit import not_run_suite, scenario_suite, write_report
+
+        suites = [scenario_suite(o.result.summary(), o.failure, o.reason, dataclasses.asdict(c), sc.source)
+                  for sc, c, o in zip(scenarios, checks, outcomes)]
+        suites += [not_run_suite(sc.name, sc.source, "not run: the check was interrupted")
+                   for sc in scenarios[len(outcomes):]]
+        write_report(args.junit, "mmsim check", suites, started)
+    worst = worst_failure(outcomes)
+    line = closing_line([sc.name for sc in scenarios], outcomes)
+    print(line, file=sys.stderr if worst is not None else sys.stdout)
+    return 0 if worst is None else worst.exit_status

@@ -51,6 +51,7 @@ def sweep(args: argparse.Namespace) -> int:
 
     check_output(args.out, "--out")
     check_output(args.plot, "--plot")
+    check_output(args.junit, "--junit")
     if args.plot:
         from mmsim.output.sweep_plot import check_plotting
 
@@ -62,7 +63,7 @@ def sweep(args: argparse.Namespace) -> int:
     trials = draw_trials(scenario, args.trials, args.seed)
     bar = ProgressLine(lambda done, total: f"sweep: {done:.0f} / {total:.0f} trials")
     sigterm_as_interrupt()
-    wall0 = time.perf_counter()
+    started, wall0 = time.time(), time.perf_counter()
     try:
         rows = run_trials(scenario, trials, controller=args.controller, ik=args.ik, workers=args.workers,
                           ray_address=args.ray, progress=bar)
@@ -87,7 +88,7 @@ def sweep(args: argparse.Namespace) -> int:
     failing = sorted((r for r in rows if r["verdict"]["status"] != "ok"), key=_rank)
     for row in failing[:REASONS_SHOWN]:
         print(f"  trial {row['index']}: {row['verdict']['status']}: {row['verdict']['reason']}")
-    if args.out or args.plot:
+    if args.out or args.plot or args.junit:
         sw = scenario.sweep
         payload = {  # what --out writes and --plot draws
             "scenario": scenario.name, "source": scenario.source, "controller": args.controller,
@@ -104,6 +105,10 @@ def sweep(args: argparse.Namespace) -> int:
             from mmsim.output.sweep_plot import plot_sweep
 
             plot_sweep(payload, args.plot)
+        if args.junit:
+            from mmsim.output.junit import sweep_suite, write_report
+
+            write_report(args.junit, "mmsim sweep", [sweep_suite(payload)], started)
     if failing:
         say_why(verdict, who=f"{len(failing)} of {len(rows)} trials failed; worst: ")
     return verdict.exit_status
