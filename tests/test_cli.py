@@ -115,7 +115,8 @@ def test_simulation_fault_exits_3_with_the_time(tmp_path, capsys):
 def test_check_runs_named_scenarios(capsys):
     code = main(["check", str(LINE), str(ROOT / "scenarios" / "sharp_turn.toml"), "--duration", "40"])
     lines = capsys.readouterr().out.splitlines()
-    assert code == 0 and len(lines) == 2 and all(ln.startswith("ok") for ln in lines)
+    assert code == 0 and len(lines) == 3 and all(ln.startswith("ok") for ln in lines[:2])
+    assert lines[2] == "mmsim: 2 of 2 scenarios held"
 
 
 def test_help_explains_every_flag():

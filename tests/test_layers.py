@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "mmsim"
 # Layer of each top-level part of the package, bottom (0) to top; a module imports from its own layer or below.
 LAYERS = {"errors": 0, "terminal": 0, "model": 1, "paths": 2, "scenario": 3, "control": 4, "output": 5, "sim": 6,
-          "sweep": 7, "testing": 7, "cli": 8}
+          "sweep": 7, "testing": 7, "pytest_plugin": 7, "cli": 8}
 # Modules that must import without MuJoCo (checked with MuJoCo made unimportable).
 PURE = ("mmsim.model.spec", "mmsim.model.kinematics", "mmsim.model.workspace", "mmsim.paths",
         "mmsim.paths.tracking", "mmsim.scenario.types", "mmsim.scenario.toml_table", "mmsim.scenario.loader",

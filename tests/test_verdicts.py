@@ -113,7 +113,7 @@ def test_check_shows_each_scenarios_reason(capsys):
     out, err = capsys.readouterr()
     assert code == 1
     assert "VIOLATED" in out and "the wrist left the workspace at t =" in out
-    assert err.splitlines()[-1].startswith("mmsim: 2 of 2 scenarios failed; worst: violated:")
+    assert err.splitlines()[-1] == "mmsim: 0 of 2 scenarios held; line (incomplete) and base_stuck (violated) did not"
 
 
 def test_the_path_error_is_the_distance_to_the_desired_path():
