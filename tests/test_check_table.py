@@ -9,6 +9,7 @@ import dataclasses
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mmsim.errors import ScenarioError, UsageError
@@ -89,6 +90,20 @@ def test_judge_holds_a_run_to_the_tables_terms():
 
     (worst, t0), (late_worst, t1) = mm_and_t(tight.reason), mm_and_t(late.reason)
     assert late.failure == PATH_ERROR and t0 < 0.2 <= t1 and late_worst < worst
+
+
+def test_the_path_error_bound_is_the_wrists_own_distance_from_the_path():
+    """Just above the worst distance of the simulated wrist from the segment it holds, just below it fails;
+    the distance is computed here from the wrist's positions, not by mmsim's path tracking."""
+    sc = parse("", top="duration = 0.3\n")
+    result = runner_for(sc, sc.check).run()
+    a, b = np.array([0.55, -0.15, 0.95]), np.array([0.75, -0.15, 0.95])
+    w = result.wrist.astype(np.float64)
+    u = np.clip((w - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    worst = float(np.max(np.linalg.norm(w - (a + u[:, None] * (b - a)), axis=1)))
+    assert worst > 0.01  # the wrist starts centimetres from the line
+    assert judge(result, Check(complete=False, max_path_error_m=1.01 * worst)).held
+    assert judge(result, Check(complete=False, max_path_error_m=0.99 * worst)).failure == PATH_ERROR
 
 
 def test_the_schema_page_lists_every_key_with_its_default():

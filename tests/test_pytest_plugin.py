@@ -194,4 +194,5 @@ def test_under_xdist_in_a_fresh_process(pytester, monkeypatch):
     monkeypatch.setenv("PYTHONPATH", str(ROOT))  # this checkout's mmsim, loaded by the installed entry point
     result = pytester.runpytest_subprocess("--mmsim", "scen", "-n", "2", *QUIET)
     result.assert_outcomes(passed=1, failed=1)
-    result.stdout.fnmatch_lines(["*created: 2/2 workers*", "FAILED scen/fold.toml::fold - violated: the wrist left*"])
+    result.stdout.fnmatch_lines(["*created: 2/2 workers*", "violated: the wrist left the workspace at t = *",
+                                 "FAILED scen/fold.toml::fold*"])
