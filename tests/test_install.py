@@ -71,3 +71,23 @@ def test_installed_metadata(installed):
     version = subprocess.run([str(Path(sys.executable).parent / "mmsim"), "--version"], cwd=cwd, env=env,
                              capture_output=True, text=True)
     assert version.returncode == 0 and version.stdout == f"mmsim {found['version']}\n"
+
+
+def test_the_pytest_plugin_and_the_junit_report_work_in_a_users_project(installed, tmp_path):
+    """A project of the user's own, outside any checkout: `pytest --mmsim` finds the installed plugin by its entry
+    point and fails the scenario that does not hold with its reason; `mmsim check --junit` writes its report."""
+    found, cwd, env = installed
+    line = '[path]\ntype = "line"\nstart = [0.55, -0.15, 0.95]\nend = [0.75, -0.15, 0.95]\n'  # done in 1.4 s
+    (tmp_path / "scenarios").mkdir()
+    (tmp_path / "scenarios" / "line.toml").write_text("duration = 5.0\n" + line)
+    (tmp_path / "scenarios" / "short.toml").write_text("duration = 0.3\n" + line)
+    proc = subprocess.run([sys.executable, "-m", "pytest", "--mmsim", "scenarios", "--junitxml", "report.xml",
+                           "-p", "no:cacheprovider"], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert proc.returncode == 1 and "1 failed, 1 passed" in proc.stdout, proc.stdout + proc.stderr
+    assert "incomplete: the path was not finished by the end of the run" in proc.stdout
+    assert 'name="short"' in (tmp_path / "report.xml").read_text()
+    mmsim = Path(sys.executable).parent / "mmsim"
+    check = subprocess.run([str(mmsim), "check", "scenarios/line.toml", "--junit", "check.xml"], cwd=tmp_path, env=env,
+                           capture_output=True, text=True)
+    assert check.returncode == 0 and check.stdout.splitlines()[-1] == "mmsim: 1 of 1 scenario held", check.stderr
+    assert '<testcase name="line" classname="mmsim.check"' in (tmp_path / "check.xml").read_text()
