@@ -162,7 +162,14 @@ class Scenarios:
         check = check_settings(scenario, **self.overrides)
         pending, recorder = self._recording(item) if self.artifacts else (None, None)
         try:
-            outcome = judge(runner_for(scenario, check, recorder=recorder).run(), check)
+            runner = runner_for(scenario, check, recorder=recorder)
+        except BaseException:  # nothing ran: nothing to keep
+            if pending:
+                recorder.close()
+                pending.discard()
+            raise
+        try:
+            outcome = judge(runner.run(), check)
         except BaseException:
             if pending:
                 pending.commit()  # what was recorded up to the error

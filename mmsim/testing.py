@@ -79,10 +79,12 @@ def check_settings(scenario: Scenario, *, controller=None, ik: str | None = None
              "max_path_error_m": max_path_error_m, "after_s": after_s}
     check = dataclasses.replace(scenario.check, **{k: v for k, v in given.items() if v is not None})
 
+    where = scenario.source or scenario.name
+
     def fail(key: str, message: str) -> Exception:
         if given[key] is not None:
-            return UsageError(f"{key} = {given[key]!r}: {message}")
-        return ScenarioError(scenario.source or scenario.name, f"check.{key}", message)
+            return UsageError(f"{key} = {given[key]!r} for {where}: {message}")
+        return ScenarioError(where, f"check.{key}", message)
 
     for key, resolve in (("controller", controller_class), ("ik", check_ik)):
         try:

@@ -67,9 +67,9 @@ def test_an_unknown_name_is_the_files_error_when_the_file_gave_it_and_the_caller
     with pytest.raises(UsageError, match="unknown controller 'other'") as e:
         check_settings(parse(""), controller="other")
     assert not isinstance(e.value, ScenarioError)
-    with pytest.raises(UsageError, match=r"after_s = 30\.0: the path error would never count"):
+    with pytest.raises(UsageError, match=r"after_s = 30\.0 for cases/case\.toml: the path error would never count"):
         check_settings(parse(""), max_path_error_m=0.01, after_s=30.0)
-    with pytest.raises(UsageError, match=r"max_path_error_m = nan: must be a finite number > 0"):
+    with pytest.raises(UsageError, match=r"max_path_error_m = nan for cases/case\.toml: must be a finite number > 0"):
         check_settings(parse(""), max_path_error_m=float("nan"))
 
 
