@@ -22,11 +22,11 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "mmsim"
 # Layer of each top-level part of the package, bottom (0) to top; a module imports from its own layer or below.
 LAYERS = {"errors": 0, "terminal": 0, "model": 1, "paths": 2, "scenario": 3, "control": 4, "output": 5, "sim": 6,
-          "sweep": 7, "compare": 7, "parallel": 7, "testing": 7, "cli": 8}
+          "sweep": 7, "compare": 7, "parallel": 7, "testing": 7, "pytest_plugin": 7, "cli": 8}
 # The modules that may import MuJoCo or mink: the MJCF model, mink's own copies of it, and everything from the
 # outputs up (recording, video, the simulation). Any other is pure: it must import without MuJoCo.
 SIMULATOR = ("mmsim.model.robot", "mmsim.model.meshes", "mmsim.control.ik_mink", "mmsim.control.whole_body_mink")
-SIMULATOR_LAYERS = ("output", "sim", "sweep", "compare", "parallel", "testing", "cli")
+SIMULATOR_LAYERS = ("output", "sim", "sweep", "compare", "parallel", "testing", "pytest_plugin", "cli")
 PURE = ("mmsim.model.spec", "mmsim.model.kinematics", "mmsim.model.workspace", "mmsim.paths",
         "mmsim.paths.tracking", "mmsim.scenario.types", "mmsim.scenario.toml_table", "mmsim.scenario.loader",
         "mmsim.scenario.feasibility", "mmsim.control", "mmsim.control.coordinated", "mmsim.control.paper",

@@ -51,7 +51,8 @@ def sweep(args: argparse.Namespace) -> int:
 
     check_output(args.out, "--out")
     check_output(args.plot, "--plot")
-    check_distinct_outputs([("--out", args.out), ("--plot", args.plot)])
+    check_output(args.junit, "--junit")
+    check_distinct_outputs([("--out", args.out), ("--plot", args.plot), ("--junit", args.junit)])
     if args.plot:
         from mmsim.output.sweep_plot import check_plotting
 
@@ -63,7 +64,7 @@ def sweep(args: argparse.Namespace) -> int:
     trials = draw_trials(scenario, args.trials, args.seed)
     bar = ProgressLine(lambda done, total: f"sweep: {done:.0f} / {total:.0f} trials")
     sigterm_as_interrupt()
-    wall0 = time.perf_counter()
+    started, wall0 = time.time(), time.perf_counter()
     interrupted = None  # the indices of the trials not finished, when the sweep was interrupted
     try:
         rows = run_trials(scenario, trials, controller=args.controller, ik=args.ik, workers=args.workers,
@@ -98,7 +99,7 @@ def sweep(args: argparse.Namespace) -> int:
     failing = sorted((r for r in rows if r["verdict"]["status"] != "ok"), key=_rank)
     for row in failing[:REASONS_SHOWN]:
         print(f"  trial {row['index']}: {row['verdict']['status']}: {row['verdict']['reason']}")
-    if args.out or args.plot:
+    if args.out or args.plot or args.junit:
         sw = scenario.sweep
         payload = {  # what --out writes and --plot draws
             "scenario": scenario.name, "source": scenario.source, "controller": args.controller,
@@ -116,6 +117,10 @@ def sweep(args: argparse.Namespace) -> int:
             from mmsim.output.sweep_plot import plot_sweep
 
             plot_sweep(payload, args.plot)
+        if args.junit:
+            from mmsim.output.junit import sweep_suite, write_report
+
+            write_report(args.junit, "mmsim sweep", [sweep_suite(payload)], started)
     if interrupted is not None:
         say_why(verdict)
     elif failing:
