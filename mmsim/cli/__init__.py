@@ -14,10 +14,11 @@ import argparse
 import sys
 
 from mmsim import __version__
-from mmsim.cli.common import MAX_TRIALS, Parser, Stdout, nonneg_int, positive_float, positive_int, trial_count
+from mmsim.cli.common import MAX_TRIALS, Parser, Stdout, positive_float, positive_int, seed_number, trial_count
 from mmsim.cli.recording_options import add_recording_options
 
-CONTROLLER_HELP = ("guarded (default): the paper's controller with the workspace safety filter, the reference "
+CONTROLLER_HELP = ("guarded (the default; for check, the default is each scenario's [check] table, guarded when it "
+                   "has none): the paper's controller with the workspace safety filter, the reference "
                    "governor and separation regulation; paper: the paper's algorithm with its printed errors "
                    "corrected (docs/paper.md); printed: the algorithm exactly as printed, errors included; "
                    "resolved_rate, whole_body_mink: the baselines of docs/controllers.md; "
@@ -53,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="scenario file (see scenarios/README.md), or a shipped scenario's name (u_turn)")
     add_recording_options(run)  # --rrd/--save, --spawn, --connect/--url, --serve, --plot
     run.add_argument("--summary", metavar="OUT.json", help="write the summary JSON here (atomically)")
-    run.add_argument("--seed", type=nonneg_int, metavar="N", help="random seed (default: the scenario's)")
+    run.add_argument("--seed", type=seed_number, metavar="N", help="random seed (default: the scenario's)")
     run.add_argument("--quiet", action="store_true",
                      help="no progress bar and no closing summary (a failed run still says why)")
     controller_options(run)
@@ -79,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help=f"number of trials (at most {MAX_TRIALS:,})")
     sweep.add_argument("--workers", type=positive_int, metavar="K",
                        help="worker processes (default: the number of CPUs)")
-    sweep.add_argument("--seed", type=nonneg_int, default=0, metavar="S", help="seed of the trial draws (default 0)")
+    sweep.add_argument("--seed", type=seed_number, default=0, metavar="S", help="seed of the trial draws (default 0)")
     sweep.add_argument("--out", metavar="TRIALS.json", help="per-trial table as JSON (default: print only)")
     sweep.add_argument("--plot", metavar="OUT.png", help="draw the distribution of the trials' minimum margin and "
                        "worst rho_A, failing trials marked with their reason (needs matplotlib)")

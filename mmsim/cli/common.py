@@ -49,6 +49,7 @@ trial_count = number(int, 0, inclusive=False, maximum=MAX_TRIALS,
                      why=" (each trial is a whole run; split a larger study into sweeps with different --seed)")
 positive_int = number(int, 0, inclusive=False)
 nonneg_int = number(int, 0, inclusive=True)
+seed_number = number(int, 0, inclusive=True, maximum=2**63 - 1)  # the scenario file's seed range
 
 
 def check_output(path: str | None, flag: str) -> None:
