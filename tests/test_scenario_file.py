@@ -12,8 +12,8 @@ import pytest
 
 from mmsim.errors import ScenarioError
 from mmsim.paths import Arc, FigureEight, Line, Polyline, Sine, Spline
-from mmsim.scenario.types import (ActuatorWeakness, BaseHold, Gains, Guard, Obstacle, OdometryNoise, Push,
-                            Rates, Scenario, Start, Workspace)
+from mmsim.scenario.types import (ActuatorWeakness, BaseHold, Gains, Guard, Obstacle, OdometryNoise, Printed,
+                            Push, Rates, Scenario, Start, Workspace)
 from mmsim.scenario.loader import load_scenario, parse_scenario, with_overrides
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -306,7 +306,25 @@ REJECTIONS = {
                                         "which no motion inside the workspace can leave"),
     "coordinates_too_far": ({"path": '[path]\ntype = "line"\nstart = [1e9, 0, 1.1]\nend = [1e9, 3, 1.1]\n',
                              "start": "[start]\nbase = [1e9, 0, 0]\n"}, "path", "from the world origin"),
+    # The height-dependent band and the printed controller's options (docs/paper.md, sections 3 and 4).
+    "height_band_margin_negative": ({"gains": "[gains]\nheight_band_margin = -0.1\n"}, "gains.height_band_margin",
+                                    "must be >= 0"),
+    "height_band_empty": ({"gains": "[gains]\nheight_band_margin = 0.25\n"}, "gains.height_band_margin",
+                          "leaves no band at path height 1.100 m"),
+    "printed_S_BA_jump_not_a_boolean": ({"top": "[printed]\nS_BA_jump = 1\n"}, "printed.S_BA_jump",
+                                        "must be true or false"),
+    "unknown_printed_key": ({"top": "[printed]\nS_BA_jmp = true\n"}, "printed.S_BA_jmp", "did you mean 'S_BA_jump'"),
 }
+
+
+def test_the_height_band_replaces_the_fixed_bands_check(tmp_path):
+    """A path height where the fixed [R_min, R_max] does not fit the projected bounds loads with the
+    height-dependent band (which fits by construction), and the options reach the Scenario."""
+    file = tmp_path / "case.toml"
+    file.write_text(_text({"path": LINE.format(0.72, 0.72),
+                           "gains": "[gains]\nheight_band_margin = 0.02\n[printed]\nS_BA_jump = true\n"}))
+    sc = load_scenario(file)
+    assert sc.gains.height_band_margin == 0.02 and sc.printed == Printed(S_BA_jump=True)
 
 
 def _text(changes: dict[str, str]) -> str:
@@ -401,7 +419,7 @@ def test_shipped_scenarios_and_readme_examples_load(load):
     assert sc.duration > 0 and sc.path.s_end > 0
 
 
-DOCUMENTED = {"rates": Rates, "gains": Gains, "workspace": Workspace, "guard": Guard}
+DOCUMENTED = {"rates": Rates, "gains": Gains, "workspace": Workspace, "guard": Guard, "printed": Printed}
 
 
 @pytest.mark.parametrize("table", DOCUMENTED, ids=DOCUMENTED)
@@ -412,4 +430,8 @@ def test_readme_documents_every_key_and_default(table):
     defaults = {f.name: f.default for f in dataclasses.fields(DOCUMENTED[table])}
     assert rows.keys() == defaults.keys()
     for key, default in defaults.items():
-        assert rows[key].strip() == ("none" if default is None else repr(float(default))), key
+        if default is None:
+            shown = "none"
+        else:
+            shown = str(default).lower() if isinstance(default, bool) else repr(float(default))
+        assert rows[key].strip() == shown, key

@@ -28,6 +28,7 @@ import numpy as np
 from mmsim.control import coordination as coord
 from mmsim.control.api import Command, Controller, ControllerSetup, Observation, Tick
 from mmsim.model import kinematics as kin
+from mmsim.model import workspace as wsp
 
 WRIST_HOLD_GAIN = 5.0  # proportional hold of the wrist joints j4..j6 on their initial angles [1/s]
 _MIN_SEPARATION_M = 1e-9  # below this the direction between the reference points is undefined (held)
@@ -41,9 +42,12 @@ class Errata(NamedTuple):
     theta_Ar: bool = False  # C2: theta_Ar = atan2(p_A', q_A') (x and y swapped)
     S_AB_sign: bool = False  # C3: S_AB = 1 + sgn{cos(Delta_r - theta_Ar)} e^{mu_A (R_min - rho_r)}
     calibration: bool = False  # C7: no arm calibration (c_A = 1; the paper gives c_B only)
+    band_formula: bool = False  # C5: the height-dependent band as printed, [dz^2 - P_min^2, P_max^2 - dz^2]
+    S_BA_jump: bool = False  # S_BA's sgn(R_max - rho_r) unsmoothed, whatever gains.coordination_width
 
 
-PRINTED = Errata(True, True, True, True)
+# What `printed` keeps; S_BA_jump is the scenario's `printed.S_BA_jump` (mmsim.control.paper).
+PRINTED = Errata(heading_law=True, theta_Ar=True, S_AB_sign=True, calibration=True, band_formula=True)
 
 
 class Coordination(NamedTuple):
@@ -73,6 +77,8 @@ class Coordination(NamedTuple):
     cos_arm: float  # cos(Delta_r - theta_Ar)
     S_BA: float  # coordination terms (Sec. 3.3)
     S_AB: float
+    R_min: float  # the band [R_min, R_max] this tick: fixed, or at the gripper reference's height (Sec. 3)
+    R_max: float
 
 
 class ReferenceLaw(abc.ABC):
@@ -162,6 +168,11 @@ class CoordinatedController(Controller):
         self.telemetry_fields = (CORE_FIELDS + sum((p.telemetry_fields for p in parts), ())
                                  + setup.ik.telemetry_fields)
         self._pe = np.zeros((3, 3))  # rows: r_Ad, r_Ad', r_Ad''
+        # The band: None, fixed [R_min, R_max]; else (the shell it projects, the cylinder, the shoulder height).
+        m, ws = sc.gains.height_band_margin, sc.workspace
+        self._band = None if m is None else (
+            ws.P_min + m, ws.P_max - m, wsp.shoulder_singularity_radius(self.geometry, ws.shoulder_margin + m),
+            self.geometry.shoulder_height_m)
 
     def reset(self, observation: Observation) -> None:
         """The gripper reference at the scenario's s_A, the base reference at its start (default: the base)."""
@@ -200,12 +211,18 @@ class CoordinatedController(Controller):
         # The gripper path's heading: atan2(q_A', p_A') (corrected; printed with p' and q' swapped).
         theta_Ar = math.atan2(dp_A, dq_A) if self.errata.theta_Ar else math.atan2(dq_A, dp_A)
         cos_base, cos_arm = math.cos(Delta_r - theta_Br), math.cos(Delta_r - theta_Ar)
+        if self._band is None:
+            R_min, R_max = g.R_min, g.R_max
+        else:  # Sec. 3: R_min(z), R_max(z) at the gripper reference's height
+            P_lo, P_hi, r_cyl, z_S = self._band
+            R_min, R_max = coord.height_band(z_Ad - z_S, P_lo, P_hi, r_cyl, printed=self.errata.band_formula)
+        width = 0.0 if self.errata.S_BA_jump else g.coordination_width
         return Coordination(
             x_B, y_B, theta_B, x_A, y_A, z_A, x_Ad, y_Ad, z_Ad, dp_A, dq_A, dh_A, self.x_Bd, self.y_Bd, dp_B, dq_B,
             math.hypot(dp_A, dq_A), math.hypot(x_Ad - x_A, y_Ad - y_A), math.hypot(self.x_Bd - x_B, self.y_Bd - y_B),
             rho_r, cos_base, cos_arm,
-            coord.S_BA(cos_base, rho_r, g.R_max, g.mu_B, g.coordination_width),
-            coord.S_AB(cos_arm, rho_r, g.R_min, g.mu_A, printed_sign=self.errata.S_AB_sign))
+            coord.S_BA(cos_base, rho_r, R_max, g.mu_B, width),
+            coord.S_AB(cos_arm, rho_r, R_min, g.mu_A, printed_sign=self.errata.S_AB_sign), R_min, R_max)
 
     def step(self, observation: Observation) -> Tick:
         g, dt = self.gains, self.dt
@@ -247,7 +264,7 @@ class CoordinatedController(Controller):
             self.s_A, self.s_B, s_A_dot, s_B_dot,
             c.x_Ad, c.y_Ad, c.z_Ad, c.x_Bd, c.y_Bd,
             c.x_A, c.y_A, c.z_A,
-            c.rho_A, c.rho_B, c.rho_r, g.R_min, g.R_max,
+            c.rho_A, c.rho_B, c.rho_r, c.R_min, c.R_max,
             c.S_BA, c.S_AB, rB, rA,
             theta_Bd, dtheta_B, v_B, omega_B,
             *q_dot6,

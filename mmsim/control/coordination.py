@@ -16,6 +16,10 @@ Choices made on purpose:
 - The inner sgn(R_max - rho_r) of S_BA jumps at R_max, which makes S_BA chatter between 1 +- e^-mu_B and
   1 +- e^mu_B. With width w > 0 it is replaced by clip((R_max - rho_r) / w, -1, 1), continuous and equal
   to the printed sign outside R_max +- w. w = 0 keeps the printed jump.
+
+The band [R_min, R_max] is fixed, or (Sec. 3) depends on the gripper reference's height: `height_band` is
+the projection of a shell [P_lo, P_hi] around the shoulder at the height dz above it (C5 corrected, or as
+printed).
 """
 
 from __future__ import annotations
@@ -58,3 +62,18 @@ def rho_r_rate_terms(
     speed_B = |r_B'(s_B)|, speed_A = sqrt(p_A'^2 + q_A'^2).
     """
     return speed_B * cos_base * s_B_dot, -speed_A * cos_arm * s_A_dot
+
+
+def height_band(dz: float, P_lo: float, P_hi: float, r_cylinder: float, printed: bool = False
+                ) -> tuple[float, float]:
+    """(R_min, R_max) [m] at the height dz [m] above the shoulder: the shell [P_lo, P_hi] [m] projected on
+    the floor (Sec. 3, corrected as C5): R^2 in [max(r_cylinder^2, P_lo^2 - dz^2), P_hi^2 - dz^2], r_cylinder
+    the singular cylinder's radius with its margin. printed: the interval as printed,
+    [dz^2 - P_lo^2, P_hi^2 - dz^2] (with dz from the shoulder, C4 corrected), whose inner bound is 0 for
+    every |dz| < P_lo. A negative square is taken as 0.
+    """
+    dz2 = dz * dz
+    R_max = math.sqrt(max(0.0, P_hi * P_hi - dz2))
+    if printed:
+        return math.sqrt(max(0.0, dz2 - P_lo * P_lo)), R_max
+    return max(r_cylinder, math.sqrt(max(0.0, P_lo * P_lo - dz2))), R_max

@@ -104,12 +104,20 @@ class PaperController(CoordinatedController):
     errata_kept = Errata()
 
     def __init__(self, setup: ControllerSetup):
-        gains, errata = setup.scenario.gains, self.errata_kept
+        gains, errata = setup.scenario.gains, self.kept_errata(setup)
         super().__init__(setup, reference_law=PaperReferenceLaw(gains, errata), base_law=PaperBaseLaw(gains, errata),
                          errata=errata)
 
+    def kept_errata(self, setup: ControllerSetup) -> Errata:
+        """The printed errors this controller keeps on this scenario."""
+        return self.errata_kept
+
 
 class PrintedController(PaperController):
-    """`--controller printed`: the algorithm exactly as printed, its errors included."""
+    """`--controller printed`: the algorithm exactly as printed, its errors included; the scenario's
+    `printed.S_BA_jump` takes S_BA's smoothing away too."""
 
     errata_kept = PRINTED
+
+    def kept_errata(self, setup: ControllerSetup) -> Errata:
+        return self.errata_kept._replace(S_BA_jump=setup.scenario.printed.S_BA_jump)

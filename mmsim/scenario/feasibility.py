@@ -9,7 +9,7 @@ model it runs. What it checks, in order:
 - coordinates within MAX_COORDINATE_M of the origin (MuJoCo refuses 1e10 m; the records keep positions to
   about a millimetre at 10 km);
 - the workspace inside the arm's shell; every path height reachable; [R_min, R_max] inside the projected
-  bounds there;
+  bounds there (or, with the height-dependent band, that band not empty at any path height);
 - speeds the base can carry (v_A0, v_B0 at most its speed limit) and calibrations that do not overflow;
 - the guard: kappa ctrl_dt < 1; a margin at least `minimum_guard_margin` (sampling and servo lag) and
   less than half the workspace's width; every path height, and the separation R_d, within its shell;
@@ -29,6 +29,7 @@ from mmsim.model import kinematics as kin
 from mmsim.model import workspace as wsp
 from mmsim.model.spec import ARM_JOINTS, ArmGeometry, RobotLimits
 from mmsim.paths import Arc, Line, Path, Polyline, Spline
+from mmsim.paths.transformed import Transformed
 from mmsim.scenario.types import Scenario
 
 REACH_SAMPLES = 501  # path samples at which the height and the coordination band are checked
@@ -92,6 +93,8 @@ def height_keys(path: Path) -> list[tuple[str, float]]:
         return [("z", path.z_start), ("z_end", path.z_end)]
     if isinstance(path, (Spline, Polyline)):
         return [(f"waypoints[{i}]", p[2]) for i, p in enumerate(path.waypoints)]
+    if isinstance(path, Transformed):  # moved in the floor plane: the same heights
+        return height_keys(path.path)
     return [("z", path.z)]
 
 
@@ -109,6 +112,9 @@ def _reach(sc: Scenario, geom: ArmGeometry, fail: _Fail) -> None:
         fail(f"path.{key}", f"height {worst:.3f} m is out of the arm's reach: with workspace.P_max = {ws.P_max} m "
                             f"the wrist reaches heights ({z_s - reach:.3f}, {z_s + reach:.3f}) m "
                             f"(shoulder at {z_s:.3f} m)")
+    if gains.height_band_margin is not None:
+        _height_band(sc, geom, z, fail)
+        return
     i_hi, i_lo = int(np.argmin(hi)), int(np.argmax(lo))
     if gains.R_max > hi[i_hi]:
         fail("gains.R_max", f"{gains.R_max} m exceeds the largest horizontal reach {hi[i_hi]:.3f} m at path "
@@ -116,6 +122,18 @@ def _reach(sc: Scenario, geom: ArmGeometry, fail: _Fail) -> None:
     if gains.R_min < lo[i_lo]:
         fail("gains.R_min", f"{gains.R_min} m is below the smallest horizontal reach {lo[i_lo]:.3f} m at path "
                             f"height {z[i_lo]:.3f} m (shoulder at {z_s:.3f} m)")
+
+
+def _height_band(sc: Scenario, geom: ArmGeometry, z: np.ndarray, fail: _Fail) -> None:
+    """The height-dependent band (gains.height_band_margin) is not empty at any height of the path."""
+    ws, m = sc.workspace, sc.gains.height_band_margin
+    r = wsp.shoulder_singularity_radius(geom, ws.shoulder_margin + m)
+    lo, hi = wsp.projected_bounds(ws.P_min + m, ws.P_max - m, z - geom.shoulder_height_m, r)
+    if not np.all(np.isfinite(hi)):
+        worst = float(z[np.flatnonzero(~np.isfinite(hi))[0]])
+        fail("gains.height_band_margin", f"{m} m leaves no band at path height {worst:.3f} m: the workspace "
+                                         f"[{ws.P_min + m:.3f}, {ws.P_max - m:.3f}] m does not reach outside the "
+                                         f"singular cylinder of {r:.3f} m there")
 
 
 def _speeds(sc: Scenario, limits: RobotLimits, fail: _Fail) -> None:

@@ -22,7 +22,7 @@ from mmsim.paths import Arc, FigureEight, Line, Path, Polyline, Sine, Spline
 from mmsim.scenario import shipped
 from mmsim.scenario.toml_table import REQUIRED, Table, numbers
 from mmsim.scenario.types import (ActuatorWeakness, BaseHold, Disturbance, Gains, Guard, Obstacle, OdometryNoise,
-                                  Push, Rates, Scenario, Start, Sweep, Workspace)
+                                  Printed, Push, Rates, Scenario, Start, Sweep, Workspace)
 
 MAX_SIM_DT_S = 0.005  # [s] larger physics steps are not stable with this model
 DT_REL_TOL = 1e-9  # ctrl_dt / sim_dt must be within this (relative) of an integer
@@ -44,7 +44,7 @@ def _rates(t: Table) -> Rates:
 
 
 def _gains(t: Table, rates: Rates) -> Gains:
-    gains = numbers(t, Gains, nonnegative={"coordination_width"})
+    gains = numbers(t, Gains, nonnegative={"coordination_width", "height_band_margin"})
     if gains.R_min >= gains.R_max:
         t.fail("R_min", f"must be < gains.R_max = {gains.R_max} m, got {gains.R_min} m")
     for key in ("k_A", "k_B"):
@@ -68,6 +68,11 @@ def _guard(t: Table, gains: Gains) -> Guard:
         t.fail("R_d", f"must lie in (gains.R_min, gains.R_max) = ({gains.R_min}, {gains.R_max}) m, "
                       f"got {guard.R_d} m")
     return guard
+
+
+def _printed(t: Table) -> Printed:
+    t.allow(("S_BA_jump",))
+    return Printed(S_BA_jump=t.flag("S_BA_jump", False))
 
 
 # --- the path -------------------------------------------------------------------------------------
@@ -198,7 +203,7 @@ def _sweep(t: Table) -> Sweep:
 # --- entry points ---------------------------------------------------------------------------------
 
 _TOP_KEYS = ("name", "description", "duration", "seed", "completion_tolerance", "on_path_tolerance",
-             "stall_timeout", "rates", "path", "start", "gains", "workspace", "guard", "disturbances",
+             "stall_timeout", "rates", "path", "start", "gains", "workspace", "guard", "printed", "disturbances",
              "obstacles", "sweep")
 
 
@@ -219,7 +224,7 @@ def parse_scenario(text: str, source: str) -> Scenario:
         seed=top.integer("seed", d["seed"], ge=0), description=top.text("description", ""),
         start=_start(top.sub("start", ("base", "arm_deg", "base_reference", "s_A")), path),
         gains=gains, workspace=_workspace(top.sub("workspace", None)), rates=rates,
-        guard=_guard(top.sub("guard", None), gains),
+        guard=_guard(top.sub("guard", None), gains), printed=_printed(top.sub("printed", None)),
         disturbances=tuple(_disturbance(t) for t in top.array("disturbances")),
         obstacles=_obstacles(top.array("obstacles")),
         completion_tolerance=top.num("completion_tolerance", d["completion_tolerance"], gt=0.0),

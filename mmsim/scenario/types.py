@@ -37,6 +37,9 @@ class Gains:
     c_B = exp(alpha_B v_B0 / gamma) (Sec. 4.1) and its arm analogue c_A = exp(alpha_A v_A0 / k_A).
     coordination_width [m]: sgn(R_max - rho_r) in S_BA is replaced by clip((R_max - rho_r) / w, -1, 1)
     so S_BA does not jump at R_max (0 keeps the printed jump).
+    height_band_margin [m]: None keeps the band fixed; a number m makes it depend on the gripper
+    reference's height z as the paper's Sec. 3 derives: the workspace [P_min + m, P_max - m] outside the
+    singular cylinder (radius d3 + shoulder_margin + m) projected on the floor at z (docs/paper.md).
     """
 
     v_A0: float = 0.15
@@ -53,6 +56,7 @@ class Gains:
     c_A: float | None = None
     c_B: float | None = None
     coordination_width: float = 0.02
+    height_band_margin: float | None = None
 
     @property
     def c_A_value(self) -> float:
@@ -96,6 +100,13 @@ class Guard:
     phi_width: float = 0.1  # w of phi = clip((rho_r - R_d) / w, -phi_max, phi_max) [m]
     phi_max: float = 1.5
     joint_limit_margin: float = 0.1  # [rad] the arm slows within this of a joint limit
+
+
+@dataclasses.dataclass(frozen=True)
+class Printed:
+    """Options of the printed controller (`--controller printed`); the others ignore them."""
+
+    S_BA_jump: bool = False  # S_BA with the printed sign of (R_max - rho_r), unsmoothed
 
 
 @dataclasses.dataclass(frozen=True)
@@ -210,6 +221,7 @@ class Scenario:
     workspace: Workspace = Workspace()
     rates: Rates = Rates()
     guard: Guard = Guard()
+    printed: Printed = Printed()
     disturbances: tuple[Disturbance, ...] = ()
     obstacles: tuple[Obstacle, ...] = ()
     completion_tolerance: float = 0.03  # [m] the wrist must come this close to the path's end
