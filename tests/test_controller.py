@@ -37,9 +37,10 @@ RATE_TOL = 1e-12  # [1/s] s_A_dot against its closed form
 ZERO_CMD_TOL = 1e-12  # [m/s, rad/s] the command at zero error
 JQ_TOL = 1e-9  # [m/s] J q_dot + F against k_A (r_Ad - r_A)
 RHO_R_STEP_TOL = 1e-6  # [m] rho_r's change per tick against dt (base + arm terms): O(dt^2 |rho_r''|)
-# The printed heading law's steady error on a straight reference of heading h is |h| / (1 + k_B) (from
-# omega = k_B dtheta + theta_Bd = 0 with theta_B = h); the simulated one is at least this share of it.
-PRINTED_ERROR_SHARE = 0.9
+# The printed heading law's steady state on a straight reference of heading h: omega = k_B dtheta + theta_Bd
+# = 0 with theta_B = h gives dtheta = -h / (1 + k_B) and theta_Bd = h k_B / (1 + k_B), so |dtheta| = theta_Bd
+# / k_B. The simulated one is within this of it [rad] (the eps guard and Euler's step).
+PRINTED_STEADY_TOL_RAD = 1e-3
 CORRECTED_LATE_ERROR_RAD = 1e-6
 
 
@@ -108,27 +109,47 @@ HEADINGS = {"heading_29deg": 0.5, "heading_57deg": 1.0, "heading_115deg": 2.0}
 @pytest.mark.parametrize("h", HEADINGS.values(), ids=HEADINGS.keys())
 def test_printed_heading_law_leaves_a_large_error_the_corrected_one_removes(arm, h):
     """docs/paper.md C1: omega_B = k_B dtheta + theta_Bd (an angle added to a rate) leaves the base turned
-    away from its reference, by about |h| / (1 + k_B) on a straight reference of heading h; the corrected
+    away from its reference: on a straight reference of heading h it settles at dtheta_B = -h / (1 + k_B),
+    theta_Bd = h k_B / (1 + k_B), so |dtheta_B| = theta_Bd / k_B (not theta_Bd / (1 + k_B)); the corrected
     law (theta_Bd_dot) removes the error."""
     g = Gains()
+    k_B = g.k_B
     pose, ref_vel = (-0.1 * math.cos(h), -0.1 * math.sin(h), h), (0.15 * math.cos(h), 0.15 * math.sin(h))
     printed = _simulate_base(_controller(arm, g), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel, printed=True)
     corrected = _simulate_base(_controller(arm, g), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel)
-    late = printed[:, 0] > 10.0
-    assert np.min(np.abs(printed[late, 1])) >= PRINTED_ERROR_SHARE * abs(h) / (1.0 + g.k_B)
+    late = printed[:, 0] > 15.0
+    np.testing.assert_allclose(printed[late, 1], -h / (1.0 + k_B), atol=PRINTED_STEADY_TOL_RAD)
+    np.testing.assert_allclose(printed[late, 4], h * k_B / (1.0 + k_B), atol=PRINTED_STEADY_TOL_RAD)
     assert np.max(np.abs(corrected[late, 1])) <= CORRECTED_LATE_ERROR_RAD
 
 
-def test_printed_heading_law_error_reaches_1_2_rad(arm):
-    """The number of docs/paper.md C1: on a reference heading 172 degrees the printed law leaves about 1.2 rad."""
+def test_printed_heading_law_oscillates_on_a_reference_heading_172_degrees(arm):
+    """docs/paper.md C1: at h = 3 rad (172 degrees) the printed law does not settle at h / (1 + k_B) = 1 rad;
+    its error oscillates between 0.75 and 1.19 rad (the 1.2 rad sometimes quoted is the peak)."""
     h = 3.0
     pose, ref_vel = (-0.1 * math.cos(h), -0.1 * math.sin(h), h), (0.15 * math.cos(h), 0.15 * math.sin(h))
     printed = _simulate_base(_controller(arm), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel, printed=True)
     corrected = _simulate_base(_controller(arm), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel)
-    late = printed[:, 0] > 10.0
-    assert np.max(np.abs(printed[late, 1])) == pytest.approx(1.2, abs=0.05)
-    assert np.min(np.abs(printed[late, 1])) > 0.5
-    assert np.max(np.abs(corrected[late, 1])) <= CORRECTED_LATE_ERROR_RAD
+    late = np.abs(printed[printed[:, 0] > 10.0, 1])
+    assert np.min(late) == pytest.approx(0.75, abs=0.01) and np.max(late) == pytest.approx(1.19, abs=0.01)
+    assert np.max(np.abs(corrected[corrected[:, 0] > 10.0, 1])) <= CORRECTED_LATE_ERROR_RAD
+
+
+@pytest.mark.parametrize("printed", [False, True], ids=["corrected", "printed"])
+def test_both_heading_laws_wrap_dtheta_B(arm, printed):
+    """dtheta_B = theta_Bd - theta_B is wrapped to (-pi, pi] by both laws (docs/paper.md, section 5): the
+    measured heading theta_B is not wrapped (the base's yaw joint turns freely), theta_Bd = atan2 is, and
+    the raw difference would send a base that has turned round once spinning back. With theta_B = 0.1 + 4 pi
+    and the reference straight ahead at 0.1 rad, dtheta_B is 0 and the command is that of theta_B = 0.1."""
+    law = PaperBaseLaw(Gains(), Errata(heading_law=printed))
+    here = coordination(x_Bd=math.cos(0.1), y_Bd=math.sin(0.1), rho_B=1.0, theta_B=0.1)
+    turned = here._replace(theta_B=0.1 + 4.0 * math.pi)
+    law.reset(0.1)
+    v0, w0, _, d0 = law.command(here, 0.0, 0.0)
+    law.reset(0.1 + 4.0 * math.pi)
+    v1, w1, _, d1 = law.command(turned, 0.0, 0.0)
+    assert d0 == pytest.approx(0.0, abs=1e-12) and d1 == pytest.approx(0.0, abs=1e-12)
+    assert (v1, w1) == pytest.approx((v0, w0), abs=1e-12)
 
 
 BASE_GAINS = {

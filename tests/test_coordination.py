@@ -11,7 +11,8 @@ E_A = exp(mu_A (R_min - rho_r))):
 - arm term    = -|r_A'| cos_a S_AB n_A = |r_A'| n_A (|cos_a| E_A - cos_a).
   For rho_r <= R_min, E_A >= 1 and the term is >= 0; it is > 0 when rho_r < R_min and cos_a != 0.
 - sgn(0) = 0: with cos = 0 the S term is exactly 1 and the contribution exactly 0.
-- Beyond R_max the arm's term is not controlled: the sum can be positive (docs/paper.md, section 4, claim 3).
+- Beyond R_max the arm's term is not controlled: the sum is positive where |cos_b| is small (docs/paper.md,
+  section 4, claim 3).
 """
 
 from __future__ import annotations
@@ -200,12 +201,50 @@ def test_inside_the_band_the_base_reference_never_runs_backwards(rng, width):
         assert S > 0.0
 
 
-def test_beyond_R_max_the_arm_term_can_outrun_the_base():
-    """docs/paper.md, claim 3: 'rho_r_dot < 0 beyond R_max' holds only when the base term dominates. With the
-    base reference moving perpendicular to A->B and the gripper reference moving away, rho_r grows."""
-    rho_r = GAINS.R_max + 0.3
-    S_BA = coord.S_BA(0.0, rho_r, GAINS.R_max, GAINS.mu_B, GAINS.coordination_width)
-    S_AB = coord.S_AB(-1.0, rho_r, GAINS.R_min, GAINS.mu_A)
-    base, arm = coord.rho_r_rate_terms(GAINS.v_B0, 0.0, S_BA * 1.0, 1.0, -1.0, S_AB * GAINS.v_A0)
-    assert base == 0.0
-    assert base + arm > 0.9 * GAINS.v_A0
+def _rho_r_dot_beyond_R_max(cos_base: float, rho_r: float) -> float:
+    """rho_r_dot [m/s] at the default gains with both robots on their references (rho_A = rho_B = 0), the
+    gripper reference running straight away from the base reference (cos(Delta_r - theta_Ar) = -1) and the
+    base reference's path at cos(Delta_r - theta_Br) = cos_base (|r_B'| = v_B0, eq. 13; |r_A'| = 1)."""
+    g = GAINS
+    S_BA = coord.S_BA(cos_base, rho_r, g.R_max, g.mu_B, g.coordination_width)
+    S_AB = coord.S_AB(-1.0, rho_r, g.R_min, g.mu_A)
+    base, arm = coord.rho_r_rate_terms(g.v_B0, cos_base, S_BA * g.c_B_value, 1.0, -1.0, S_AB * g.c_A_value * g.v_A0)
+    return base + arm
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0], ids=["base_path_away_from_A", "base_path_toward_A"])
+def test_beyond_R_max_the_arm_term_outruns_the_base_where_cos_is_small(side):
+    """docs/paper.md, claim 3: 'rho_r_dot < 0 when rho_r > R_max if cos(Delta_r - theta_Br) != 0' fails for
+    small cosines. 4 cm beyond R_max, at the default gains, the base's term is v_B0 c_B |cos| |S_BA| with
+    S_BA = 1 - sgn(cos) e^{mu_B}, the arm's v_A0 c_A S_AB: rho_r grows for |cos| below
+    c* = v_A0 c_A S_AB / (v_B0 c_B (e^{mu_B} - sgn(cos))), 0.147 with the base path heading away from the
+    gripper reference and 0.112 heading toward it; only beyond c* does the base term win."""
+    g, rho_r = GAINS, GAINS.R_max + 0.04
+    S_AB = 1.0 + math.exp(g.mu_A * (g.R_min - rho_r))  # the gripper reference moves away: its S_AB > 1
+    c_star = g.v_A0 * g.c_A_value * S_AB / (g.v_B0 * g.c_B_value * (math.exp(g.mu_B) - side))
+    lo, hi = 1e-9, 1.0  # rho_r_dot(side * cos) > 0 at lo, < 0 at hi: bisect for the sign change
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _rho_r_dot_beyond_R_max(side * mid, rho_r) > 0.0 else (lo, mid)
+    assert lo == pytest.approx(c_star, abs=1e-9)
+    assert c_star == pytest.approx(0.147 if side > 0 else 0.112, abs=0.0005)
+    assert _rho_r_dot_beyond_R_max(side * 0.5 * c_star, rho_r) > 0.0
+    assert _rho_r_dot_beyond_R_max(side * 2.0 * c_star, rho_r) < 0.0
+
+
+def test_height_band_is_the_projected_workspace():
+    """Sec. 3 derives R_min(z), R_max(z) from the projection of the shell; corrected (C5) it is
+    mmsim.model.workspace.projected_bounds (the vectorised form the loader and the recording use); as
+    printed, [dz^2 - P_min^2, P_max^2 - dz^2], its inner bound is 0 wherever |dz| < P_min."""
+    from mmsim.model import workspace as wsp
+
+    P_lo, P_hi, r = 0.42, 0.84, 0.2
+    dz = np.linspace(-0.6, 0.6, 241)
+    lo, hi = wsp.projected_bounds(P_lo, P_hi, dz, r)
+    band = np.array([coord.height_band(float(z), P_lo, P_hi, r) for z in dz])
+    np.testing.assert_allclose(band[:, 0], lo, atol=1e-12)
+    np.testing.assert_allclose(band[:, 1], hi, atol=1e-12)
+    printed = np.array([coord.height_band(float(z), P_lo, P_hi, r, printed=True) for z in dz])
+    np.testing.assert_allclose(printed[:, 1], hi, atol=1e-12)
+    np.testing.assert_allclose(printed[:, 0], np.sqrt(np.maximum(0.0, dz**2 - P_lo**2)), atol=1e-12)
+    assert np.all(printed[np.abs(dz) < P_lo, 0] == 0.0) and np.all(band[:, 0] >= r)
