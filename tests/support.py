@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from types import SimpleNamespace
 
@@ -54,3 +55,16 @@ def coordination(**fields) -> Coordination:
 def telemetry(controller, tick) -> dict[str, float]:
     """A tick's telemetry by name."""
     return dict(zip(controller.telemetry_fields, tick.telemetry))
+
+
+@functools.cache
+def shipped_run(name: str, controller="paper", duration: float | None = None):
+    """(scenario, Result) of a shipped scenario under a controller (a name or a class), run once per test
+    session: the closed-loop claims share these runs. duration [s]: None for the scenario's own."""
+    from mmsim.scenario.loader import load_scenario, with_overrides
+    from mmsim.sim.runner import Runner
+
+    sc = load_scenario(name)
+    if duration is not None:
+        sc = with_overrides(sc, duration=duration)
+    return sc, Runner(sc, controller=controller).run()

@@ -21,6 +21,8 @@ from mmsim.scenario.types import Gains, Scenario, Start
 from mmsim.paths import Arc, Line
 from mmsim.sim.runner import Runner
 
+from support import shipped_run
+
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 BENIGN = ("line", "circle", "sine", "figure_eight", "waypoints", "push", "noisy_odometry", "start_offset",
           "paper_figures")
@@ -32,12 +34,7 @@ def erratum(**kept) -> type:
     return type("Erratum_" + "_".join(kept), (PaperController,), {"errata_kept": Errata(**kept)})
 
 
-@functools.cache
-def run(name: str, controller="paper", duration: float | None = None):
-    sc = load_scenario(SCENARIOS / f"{name}.toml")
-    if duration is not None:
-        sc = with_overrides(sc, duration=duration)
-    return sc, Runner(sc, controller=controller).run()
+run = shipped_run  # (scenario, result), once per session
 
 
 def _steady(r):
