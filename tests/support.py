@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -17,6 +18,7 @@ from mmsim.paths import Line
 from mmsim.scenario.types import Gains, Guard, Scenario, Start, Workspace
 
 CTRL_DT = 0.01  # [s] the default control period
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"  # the checkout's shipped scenarios
 # The robot's constants as the model README gives them (standard DH, Corke; joint limits Wang & Chen; the
 # assumed base and speed limits): `arm` fixture; tests/test_model.py checks the compiled model agrees.
 _LIMITS_DEG = ((-160, 160), (-45, 225), (-225, 45), (-110, 170), (-100, 100), (-266, 266))
@@ -64,7 +66,7 @@ def shipped_run(name: str, controller="paper", duration: float | None = None):
     from mmsim.scenario.loader import load_scenario, with_overrides
     from mmsim.sim.runner import Runner
 
-    sc = load_scenario(name)
+    sc = load_scenario(SCENARIOS / f"{name}.toml")
     if duration is not None:
         sc = with_overrides(sc, duration=duration)
     return sc, Runner(sc, controller=controller).run()

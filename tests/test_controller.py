@@ -16,11 +16,11 @@ import pytest
 
 from mmsim.control.coordinated import WRIST_HOLD_GAIN, Errata
 from mmsim.control.guarded import GuardedController
-from mmsim.control.paper import PaperBaseLaw, PaperController, PaperReferenceLaw
+from mmsim.control.paper import PaperBaseLaw, PaperController, PaperReferenceLaw, PrintedController
 from mmsim.model import kinematics as kin
 from mmsim.model import workspace as wsp
 from mmsim.paths import Arc, Line
-from mmsim.scenario.types import Gains, Guard, Start, Workspace
+from mmsim.scenario.types import Gains, Guard, Printed, Start, Workspace
 
 from conftest import random_arm_q, random_base_pose
 from support import HOME_Q, coordination, make_setup, observe, telemetry
@@ -200,7 +200,7 @@ class _NoExponential(PaperReferenceLaw):  # s_B_dot = S_BA c_B: e^{-alpha_B rho_
 def _eq12_ode_residual(g, sim, S_BA, heading) -> float:
     """Largest |rho_B_dot - (-gamma cos^2(dth) rho + S_BA c_B e^{-alpha_B rho} v_B0 cos(theta_Bd - theta_Br))|
     along a kinematic run [m/s], with theta_Br the base path's heading and the scenario's c_B."""
-    t, dth, rho, theta_Bd = sim[:, 0], sim[:, 1], sim[:, 2], sim[:, 4]
+    dth, rho, theta_Bd = sim[:, 1], sim[:, 2], sim[:, 4]
     rhs = (-g.gamma * np.cos(dth) ** 2 * rho
            + S_BA * g.c_B_value * np.exp(-g.alpha_B * rho) * g.v_B0 * np.cos(theta_Bd - heading))
     return float(np.max(np.abs(np.diff(rho) / KIN_DT - rhs[:-1])))
@@ -376,3 +376,96 @@ def test_telemetry_rate_terms_predict_rho_r(arm):
     np.testing.assert_allclose(np.diff(rho_r), CTRL_DT * (base + arm)[:-1], atol=RHO_R_STEP_TOL)
     np.testing.assert_allclose(base, -g.v_B0 * s_B_dot, atol=1e-15)
     assert np.ptp(arm) > 0.01  # the arm term does vary along the arc: the check is not vacuous
+
+
+# --- what `printed` keeps, the band's height, S_BA's jump -----------------------------------------
+
+
+def _one_tick(ctl, base=(0.0, 0.0, 0.2), q=HOME_Q) -> dict[str, float]:
+    ctl.reset(observe(base, q))
+    return telemetry(ctl, ctl.step(observe(base, q)))
+
+
+def test_printed_is_the_algorithm_as_printed(arm):
+    """`printed` keeps C1 (omega_B = k_B dtheta_B + theta_Bd), C2 (theta_Ar = atan2(p', q')), C3 (S_AB with
+    +) and C7 (c_A = 1), each computed here from the state: a `printed` with any of them corrected fails."""
+    g = Gains()
+    path = Line((0.45, 0.1, 0.95), (0.45 + 3.0 * math.cos(0.5), 0.1 + 3.0 * math.sin(0.5), 0.95))  # heading 0.5
+    ref = (-0.3, 0.25)
+    ctl = PrintedController(make_setup(arm, path, gains=g, start=Start(base_pose=(0.0, 0.0, 0.2), base_reference=ref)))
+    tm = _one_tick(ctl)
+    # C1, on the base law itself (the tick's command is ramped from rest)
+    theta_Bd = math.atan2(ref[1], ref[0])
+    dtheta = math.remainder(theta_Bd - 0.2, 2 * math.pi)
+    state = coordination(x_Bd=ref[0], y_Bd=ref[1], rho_B=math.hypot(*ref), theta_B=0.2)
+    ctl.base_law.reset(0.2)
+    assert ctl.base_law.command(state, 0.0, 0.0)[1] == pytest.approx(g.k_B * dtheta + theta_Bd, abs=1e-12)
+    # C2 and C3: the printed heading of the path and the printed sign
+    p1, q1 = math.cos(0.5), math.sin(0.5)
+    Delta_r = math.atan2(ref[1] - 0.1, ref[0] - 0.45)
+    rho_r = math.hypot(ref[0] - 0.45, ref[1] - 0.1)
+    S_AB = 1.0 + math.copysign(1.0, math.cos(Delta_r - math.atan2(p1, q1))) * math.exp(g.mu_A * (g.R_min - rho_r))
+    assert tm["S_AB"] == pytest.approx(S_AB, rel=1e-12)
+    # C7: at rho_A = 0 and S_AB = 1 the gripper reference runs at v_A0 / |r_A'|, uncalibrated
+    assert ctl.reference_law.gripper_rate(coordination(S_AB=1.0, rho_A=0.0, speed_A=1.0)) == pytest.approx(g.v_A0)
+
+
+def test_the_height_band_follows_the_gripper_reference(arm):
+    """gains.height_band_margin = m: each tick's band is the workspace [P_min + m, P_max - m] outside the
+    cylinder d3 + shoulder_margin + m projected at the gripper reference's height (mmsim.model.workspace),
+    and S_AB uses it; `printed` takes the interval as printed (C5), its inner bound 0."""
+    m, ws = 0.03, Workspace()
+    g = Gains(height_band_margin=m)
+    path = Line((0.55, -0.15, 0.75), (3.55, -0.15, 1.35))
+    z_S, r = arm.geometry.shoulder_height_m, arm.geometry.d3 + ws.shoulder_margin + m
+    for s_A in (0.0, 1.5, 3.0):
+        start = Start(base_reference=(0.0, 0.0), s_A=s_A)
+        tm = _one_tick(PaperController(make_setup(arm, path, gains=g, start=start)))
+        lo, hi = wsp.projected_bounds(ws.P_min + m, ws.P_max - m, tm["z_Ad"] - z_S, r)
+        assert (tm["R_min"], tm["R_max"]) == pytest.approx((float(lo), float(hi)), abs=1e-12)
+        # under the planner the gripper reference runs away from the base reference: cos(...) < 0
+        assert tm["S_AB"] == pytest.approx(1.0 + math.exp(g.mu_A * (float(lo) - tm["rho_r"])), rel=1e-12)
+        printed = _one_tick(PrintedController(make_setup(arm, path, gains=g, start=start)))
+        dz = printed["z_Ad"] - z_S
+        assert printed["R_min"] == pytest.approx(math.sqrt(max(0.0, dz * dz - (ws.P_min + m) ** 2)), abs=1e-12)
+        assert printed["R_max"] == pytest.approx(float(hi), abs=1e-12)
+
+
+def test_only_printed_takes_S_BA_jump(arm):
+    """printed.S_BA_jump gives `printed` the printed S_BA at R_max + 5 mm (inside the 2 cm smoothing):
+    1 + e^{mu_B}, where the smoothed one is 1 + e^{mu_B / 4}; `paper` ignores the option."""
+    g = Gains()
+    path = Line((0.55, -0.15, 0.95), (3.55, -0.15, 0.95))
+    start = Start(base_reference=(0.55 - (g.R_max + 0.005), -0.15))
+    jump = {}
+    for cls in (PrintedController, PaperController):
+        for on in (False, True):
+            setup = make_setup(arm, path, gains=g, start=start)
+            setup = dataclasses.replace(setup, scenario=dataclasses.replace(setup.scenario, printed=Printed(on)))
+            jump[cls.__name__, on] = _one_tick(cls(setup))["S_BA"]
+    smoothed = 1.0 + math.exp(-g.mu_B * (-0.005 / g.coordination_width))
+    assert jump["PrintedController", True] == pytest.approx(1.0 + math.exp(g.mu_B), rel=1e-12)
+    for key in (("PrintedController", False), ("PaperController", False), ("PaperController", True)):
+        assert jump[key] == pytest.approx(smoothed, rel=1e-12), key
+
+
+STARTS = {"ahead_0.5m": (0.5, 0.0), "behind_left_5m": (5.0, 2.6), "behind_right_5m": (5.0, -2.6),
+          "beside_2m": (2.0, 1.6), "ahead_5m": (5.0, 0.3), "behind_0.3m": (0.3, 3.0)}
+
+
+@pytest.mark.parametrize("start", STARTS.values(), ids=STARTS.keys())
+def test_from_any_start_the_base_settles_at_the_same_lag_not_at_zero(arm, start):
+    """'Globally stable' (Introduction, Conclusions) as far as Sec. 4.1 shows it: from any distance and any
+    heading error (here up to 172 degrees and 5 m) rho_B and dtheta_B stay within eq. (12)'s bound and
+    settle at the same rho_B = v_B0 / gamma (S_BA = 1) and dtheta_B = 0: an ultimate bound, not zero error
+    (footnote 5: no global asymptotic stability)."""
+    g = Gains()
+    distance, bearing = start  # the base at this distance [m] from its reference, the reference at this
+    heading = 0.4  # bearing [rad] from the base's heading; the reference moves along `heading`
+    pose = (-distance * math.cos(bearing), -distance * math.sin(bearing), 0.0)
+    sim = _simulate_base(_controller(arm, g), pose, (0.0, 0.0), 8.0, S_BA=1.0, heading=heading)
+    t, dth, rho = sim[:, 0], sim[:, 1], sim[:, 2]
+    grow = math.exp(g.gamma * dth[0] ** 2 / (2.0 * g.k_B))
+    bound = np.exp(g.gamma * (dth[0] ** 2 / (2.0 * g.k_B) - t)) * rho[0] + g.c_B_value * g.v_B0 / g.gamma * grow
+    assert np.all(rho <= bound + EQ12_SLACK)
+    assert rho[-1] == pytest.approx(g.v_B0 / g.gamma, rel=1e-4) and abs(dth[-1]) < 1e-4

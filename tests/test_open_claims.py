@@ -18,7 +18,7 @@ from mmsim.scenario.loader import load_scenario, with_overrides
 from mmsim.scenario.types import OdometryNoise, Printed, Scenario
 from mmsim.sim.runner import Runner
 
-from support import PUMA, shipped_run
+from support import PUMA, SCENARIOS, shipped_run
 
 STEADY = (12.0, 24.0)  # [s] the middle of `line`: references and robot at their steady state
 
@@ -35,7 +35,7 @@ def test_the_papers_band_is_the_projected_workspace_at_the_gripper_references_he
     P_max] outside the singular cylinder, projected at the gripper reference's height, tick by tick (on
     `line` the path rises 10 cm, and R_max(z) with it). `paper` still holds: the planner keeps the
     reference points at its own equilibrium, well inside the wider band."""
-    sc = with_overrides(_height_band(load_scenario("line"), 0.0), duration=10.0)
+    sc = with_overrides(_height_band(load_scenario(SCENARIOS / "line.toml"), 0.0), duration=10.0)
     r = Runner(sc, controller="paper").run()
     tm, ws = r.telemetry, sc.workspace
     lo, hi = wsp.projected_bounds(ws.P_min, ws.P_max, tm["z_Ad"].astype(float) - PUMA.geometry.shoulder_height_m,
@@ -50,7 +50,7 @@ def test_with_the_papers_band_the_paper_controller_loses_start_offset():
     """The paper's band lets the reference points use the whole projected workspace, with no room for the
     robot's own errors rho_A + rho_B: on `start_offset` (the base 0.4 m off its start) the wrist leaves
     the workspace in the first second, where the fixed band [0.45, 0.62] m holds the whole run."""
-    sc = with_overrides(_height_band(load_scenario("start_offset"), 0.0), duration=2.0)
+    sc = with_overrides(_height_band(load_scenario(SCENARIOS / "start_offset.toml"), 0.0), duration=2.0)
     r = Runner(sc, controller="paper").run()
     assert r.verdict.status == "violated" and r.first_violation_s < 1.0
     _, fixed = shipped_run("start_offset")
@@ -62,7 +62,7 @@ def test_with_its_printed_band_the_printed_controller_loses_line():
     pushes the reference points apart; the uncalibrated gripper reference (C7) falls back onto the base
     reference, which runs 11.6 % fast, and the wrist folds out of the workspace, where the fixed band
     completes `line`."""
-    sc = with_overrides(_height_band(load_scenario("line"), 0.0), duration=15.0)
+    sc = with_overrides(_height_band(load_scenario(SCENARIOS / "line.toml"), 0.0), duration=15.0)
     r = Runner(sc, controller="printed").run()
     assert np.all(r.telemetry["R_min"] == 0.0)
     assert r.verdict.status == "violated" and r.min_distance < sc.workspace.P_min
@@ -80,7 +80,7 @@ def test_the_printed_S_BA_jumps_on_base_stuck():
     """printed.S_BA_jump: S_BA takes only its two printed values 1 + e^{-mu_B} and 1 + e^{mu_B} (1.14 and
     8.39) and jumps 14 times between 16.9 and 18.9 s, while the held base lets rho_r cross R_max. With the
     2 cm smoothing (here `paper`'s full run) it never changes by more than 0.02 in a tick."""
-    sc = with_overrides(load_scenario("base_stuck"), duration=19.5)
+    sc = with_overrides(load_scenario(SCENARIOS / "base_stuck.toml"), duration=19.5)
     jumpy = Runner(dataclasses.replace(sc, printed=Printed(S_BA_jump=True)), controller="printed").run()
     g = sc.gains
     S = jumpy.telemetry["S_BA"].astype(float)
@@ -99,7 +99,7 @@ def test_from_a_start_turned_round_the_errors_settle_at_the_same_equilibria_but_
     and dtheta_B stay bounded and settle at exactly the equilibria of the normal start (not at zero: the
     footnote's "no global asymptotic stability"), but on the way the wrist folds out of the workspace;
     "global" does not reach what coordination is for."""
-    sc = load_scenario("line")
+    sc = load_scenario(SCENARIOS / "line.toml")
     turned = with_overrides(dataclasses.replace(sc, start=dataclasses.replace(sc.start, base_pose=(0.0, 0.0, math.pi))),
                             duration=STEADY[1] + 0.5)
     r = Runner(turned, controller="paper").run()
@@ -119,7 +119,7 @@ def test_from_a_start_turned_round_the_errors_settle_at_the_same_equilibria_but_
 def test_a_bias_in_the_base_pose_estimate_goes_whole_into_the_path_error(bias_m):
     """A constant error b in the base pose the controller sees moves the whole robot by -b: the error
     feedback cannot see it. On `line`, a bias across the path puts the wrist b beside it (to 0.1 mm)."""
-    sc = load_scenario("line")
+    sc = load_scenario(SCENARIOS / "line.toml")
     sc = with_overrides(dataclasses.replace(sc, disturbances=(OdometryNoise(0.0, 100.0, bias=(0.0, bias_m, 0.0)),)),
                         duration=12.0)
     r = Runner(sc, controller="paper").run()
@@ -143,7 +143,7 @@ def test_zero_mean_odometry_noise_is_filtered_until_it_is_several_times_the_ship
     level: the workspace holds at every level (its distances depend on the joints alone); at the shipped
     level the RMS path error is within 1 mm of the noise-free run's, at 8 times it is over 10 mm and
     growing. benchmarks/paper_claims.py noise gives the full-length table."""
-    sc = with_overrides(load_scenario("noisy_odometry"), duration=NOISE_RUN_S)
+    sc = with_overrides(load_scenario(SCENARIOS / "noisy_odometry.toml"), duration=NOISE_RUN_S)
     rms = {}
     for scale in (0.0, 1.0, 8.0):
         r = Runner(_noise_only(sc, scale), controller="paper").run()

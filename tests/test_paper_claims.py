@@ -5,25 +5,21 @@ equations (a calibration dropped, the exponential dropped, cos(dtheta_B) dropped
 
 from __future__ import annotations
 
-import functools
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from mmsim.control.coordinated import PRINTED, CoordinatedController, Errata
+from mmsim.control.coordinated import CoordinatedController, Errata
 from mmsim.control.paper import PaperBaseLaw, PaperController, PaperReferenceLaw
 from mmsim.model import kinematics as kin
 from mmsim.model import workspace as wsp
-from mmsim.scenario.loader import load_scenario, with_overrides
 from mmsim.scenario.types import Gains, Scenario, Start
 from mmsim.paths import Arc, Line
 from mmsim.sim.runner import Runner
 
 from support import shipped_run
 
-SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 BENIGN = ("line", "circle", "sine", "figure_eight", "waypoints", "push", "noisy_odometry", "start_offset",
           "paper_figures")
 STEADY = (12.0, 24.0)  # [s] the middle of `line`: references and robot at their steady state
@@ -110,18 +106,45 @@ def test_the_paper_controller_holds_the_workspace_on_benign_paths(name):
 @pytest.mark.parametrize("k_B", [1.0, 2.0])
 @pytest.mark.parametrize("yaw", [0.5, -0.4], ids=["left", "right"])
 def test_eq_10_the_heading_error_decays_at_k_B_where_omega_is_not_saturated(k_B, yaw):
-    """The base starts turned away from its reference 0.4 m ahead: on the ticks where its command is not
-    ramped or clipped, log|dtheta_B| falls at k_B, within 12 % (the feed-forward theta_Bd_dot uses the
-    commanded speed, which the base's velocity servo follows with a 0.1 s lag). At k_B = 4 the heading
-    loop asks 8 rad/s^2 of the base, which ramps at 3: the decay is the ramp's, not eq. (10)'s."""
+    """The base starts turned away from its reference 0.4 m ahead. In closed loop eq. (10) picks up what the
+    base's servos add: with dtheta_B = theta_Bd - theta_B measured on the simulated state,
+        dtheta_B_dot = -k_B dtheta_B + (omega_B - omega) - (theta_Bd_dot at the commanded velocity
+                                                           - theta_Bd_dot at the actual one),
+    omega the base's actual yaw rate. A log-slope of |dtheta_B| alone sits up to 11 % from k_B (the lag
+    terms); fitted with them taken out, on the ticks where the command is neither ramped nor clipped, the
+    rate is k_B within 2 %. (At k_B = 4 the heading loop asks 8 rad/s^2 of a base that ramps at 3.)"""
     path = Line((0.55, -0.15, 0.95), (6.0, -0.15, 0.95))
-    sc = Scenario(name="heading", source="", path=path, duration=4.0, gains=Gains(k_B=k_B),
+    sc = Scenario(name="heading", source="", path=path, duration=3.5, gains=Gains(k_B=k_B),
                   start=Start(base_pose=(0.0, 0.0, yaw), base_reference=(0.4, 0.0)))
     r = Runner(sc, controller="paper").run()
-    d, free = np.abs(r.telemetry["dtheta_B"].astype(float)), r.telemetry["base_limited"] == 0.0
-    use = free & (d > 1e-3) & (r.t < 3.0)
-    slope = np.polyfit(r.t[use], np.log(d[use]), 1)[0]
-    assert use.sum() > 100 and slope == pytest.approx(-k_B, rel=0.12)
+    tm, dt = r.telemetry, sc.rates.ctrl_dt
+    pose = r.base_pose.astype(float)  # the simulated base at each tick
+    ref = np.column_stack([tm["x_Bd"], tm["y_Bd"]]).astype(float)
+    d = ref - pose[:, :2]
+    dtheta = np.unwrap(np.arctan2(d[:, 1], d[:, 0])) - pose[:, 2]
+
+    def rate(x):  # central differences over the ticks
+        return (x[2:] - x[:-2]) / (2.0 * dt)
+
+    mid = slice(1, -1)
+    theta, v_B, omega_B = pose[mid, 2], tm["v_B"][mid].astype(float), tm["omega_B"][mid].astype(float)
+    ref_v, base_v = np.column_stack([rate(ref[:, 0]), rate(ref[:, 1])]), np.column_stack([rate(pose[:, 0]),
+                                                                                          rate(pose[:, 1])])
+    dm, rho2 = d[mid], np.sum(d[mid] ** 2, axis=1)
+
+    def theta_Bd_rate(vx, vy):  # (dx dy_dot - dy dx_dot) / rho_B^2 with the base moving at (vx, vy)
+        return (dm[:, 0] * (ref_v[:, 1] - vy) - dm[:, 1] * (ref_v[:, 0] - vx)) / rho2
+
+    lag = (omega_B - rate(pose[:, 2])) - (theta_Bd_rate(v_B * np.cos(theta), v_B * np.sin(theta))
+                                          - theta_Bd_rate(base_v[:, 0], base_v[:, 1]))
+    x = dtheta[mid]
+    use = (tm["base_limited"][mid] == 0.0) & (np.abs(x) > 1e-3) & (r.t[mid] < 3.0)
+    k_fit = -np.sum((rate(dtheta) - lag)[use] * x[use]) / np.sum(x[use] ** 2)
+    assert use.sum() > 100 and k_fit == pytest.approx(k_B, rel=0.02)
+
+
+RESTART_S = 5.0  # [s] eq. (12) restarted here, after the first transient
+TIGHT_SLACK_M = 5e-4  # [m] rho_B above the restarted comparison bound (observed: none; on it to 4e-6 m)
 
 
 def _sup_rate(g: Gains, tm, upto: np.ndarray) -> np.ndarray:
@@ -141,7 +164,21 @@ def test_eq_12_bounds_rho_B_with_the_observed_S_BA_and_the_halved_constant():
         sup = _sup_rate(g, tm, slice(None))
         bound = np.exp(g.gamma * (dth0**2 / (2.0 * g.k_B) - r.t)) * rho[0] + sup / g.gamma * grow
         assert np.all(rho <= bound + 1e-6), name
-    # On the straight bench (dtheta_B(0) ~ 0) the bound is within 2 cm of the steady lag: not a loose one.
+        # Eq. (12) holds from any start s, and its tightest form is the comparison ODE behind it:
+        # b_dot = -gamma cos^2(dtheta_B) b + |S_BA c_B e^{-alpha_B rho_B} v_B0|, b(s) = rho_B(s), the exact
+        # transition |Phi| = exp(-gamma int cos^2) of eq. (11)'s first line. Started at RESTART_S, after the
+        # base's ramps and servo lag (which eq. (12)'s kinematics do not have), rho_B stays below b, and on
+        # the bench, where cos(theta_Bd - theta_Br) = 1, it meets it: a base slower than gamma rho_B
+        # cos(dtheta_B) (a gain 10 % low: 9 mm above) fails.
+        k0 = int(np.searchsorted(r.t, RESTART_S))
+        a = g.gamma * np.cos(tm["dtheta_B"].astype(float)) ** 2
+        rate = np.abs(tm["S_BA"].astype(float)) * g.c_B_value * np.exp(-g.alpha_B * rho) * g.v_B0
+        b, decay = rho.copy(), np.exp(-a * sc.rates.ctrl_dt)
+        for k in range(k0, rho.size - 1):
+            b[k + 1] = decay[k] * b[k] + rate[k] * (1.0 - decay[k]) / a[k]
+        assert np.max((rho - b)[k0:]) < TIGHT_SLACK_M, name
+    assert np.max(np.abs(rho - b)[_steady(r)]) < TIGHT_SLACK_M  # the bench's steady lag is on the bound
+    # The bound (12) itself is within 2 cm of the steady lag: not a loose one.
     assert np.min((bound - rho)[_steady(r)]) < 0.02
 
 
@@ -240,11 +277,23 @@ def test_sec_4_2_the_arm_error_is_bounded_and_settles_at_its_equilibrium():
 
 
 def test_under_the_planner_cos_Delta_r_minus_theta_Br_is_minus_one():
-    """The base reference always heads at the gripper reference (eq. 13): the base's term of rho_r_dot is
-    -v_B0 s_B_dot at every tick, so the paper's 'cannot be stationary' argument has nothing to act on."""
+    """The base reference always heads at the gripper reference (eq. 13), so cos(Delta_r - theta_Br) = -1
+    and the base's term of rho_r_dot is -v_B0 s_B_dot at every tick: the paper's 'cannot be stationary'
+    argument has nothing to act on. Checked on the recorded reference points themselves (each tick's step
+    of the base reference points at the gripper reference; the change of rho_r that step makes is the
+    telemetry's base term), not only on the controller's own telemetry."""
     sc, r = run("u_turn")
-    tm = r.telemetry
+    tm, dt = r.telemetry, sc.rates.ctrl_dt
     np.testing.assert_allclose(tm["rho_r_dot_base"], -sc.gains.v_B0 * tm["s_B_dot"], atol=1e-6)
+    B = np.column_stack([tm["x_Bd"], tm["y_Bd"]]).astype(float)
+    A = np.column_stack([tm["x_Ad"], tm["y_Ad"]]).astype(float)
+    step, toward = B[1:] - B[:-1], A[:-1] - B[:-1]
+    moving = np.linalg.norm(step, axis=1) > 1e-4  # [m] per tick; the reference stops at the path's end
+    step, toward_m = step[moving], toward[moving]
+    cos = np.sum(step * toward_m, axis=1) / (np.linalg.norm(step, axis=1) * np.linalg.norm(toward_m, axis=1))
+    assert moving.sum() > 0.9 * moving.size and np.all(cos > 1.0 - 1e-6)
+    by_the_base = (np.linalg.norm(B[1:] - A[:-1], axis=1) - np.linalg.norm(toward, axis=1)) / dt
+    np.testing.assert_allclose(tm["rho_r_dot_base"][:-1][moving], by_the_base[moving], atol=1e-4)
 
 
 def test_the_R_min_side_fails_like_the_R_max_side():
@@ -279,6 +328,20 @@ def test_coordination_of_the_references_does_not_keep_the_workspace():
     assert u.violations > 0 and u.min_horizontal < 0.16  # d3 = 0.150 m: the shoulder singularity
 
 
+def test_S_AB_pushes_the_references_apart_near_R_min_and_does_not_make_the_gripper_reference_wait():
+    """Corrected, S_AB = 1 - sgn{cos(Delta_r - theta_Ar)} e^{mu_A (R_min - rho_r)}. Under the planner the
+    base reference follows behind, cos < 0, so S_AB = 1 + e^{mu_A (R_min - rho_r)} >= 1: it speeds the
+    gripper reference up, away from the base reference, and only near or inside R_min (15 cm beyond R_min it
+    is within e^{-3} = 5 % of 1). It never makes the gripper reference wait: on `base_stuck`, with the base
+    held (10-18 s), S_AB stays between 1.04 and 1.13 and the gripper reference runs on faster than nominal."""
+    sc, r = run("base_stuck")
+    g, tm = sc.gains, r.telemetry
+    np.testing.assert_allclose(tm["S_AB"], 1.0 + np.exp(g.mu_A * (g.R_min - tm["rho_r"].astype(float))), rtol=1e-5)
+    hold = (r.t >= 10.0) & (r.t < 18.0)
+    assert float(np.min(tm["S_AB"][hold])) == pytest.approx(1.04, abs=0.005)
+    assert float(np.max(tm["S_AB"][hold])) == pytest.approx(1.13, abs=0.005)
+
+
 def test_the_arm_does_not_wait_for_a_stuck_base():
     """Conclusions: 'the dynamics of the virtual vehicles cause the arm to wait for the base'. As printed,
     s_A_dot depends neither on the actual base nor on rho_r beyond R_max: held from 10 s to 18 s, the base
@@ -292,24 +355,28 @@ def test_the_arm_does_not_wait_for_a_stuck_base():
 # --- Sec. 2: the Jacobian in the dextrous workspace ------------------------------------------------
 
 
-def test_J_B_is_singular_inside_the_3d_dextrous_shell(arm):
-    """'det J_B ... non-singular as long as the gripper remains in the dextrous workspace' holds for the
-    paper's arm (a3 = d3 = 0) but not for the Puma560: the shell [P_min, P_max] contains the cylinder of
-    radius d3 around axis 1 where rho = 0 and det J_B = -a2 (d4 c3 + a3 s3) rho = 0."""
-    g = arm.geometry
+@pytest.mark.parametrize("arm_kind", ["puma560", "papers_arm"])
+def test_J_B_is_singular_inside_the_3d_dextrous_shell(arm, arm_kind):
+    """'det J_B ... non-singular as long as the gripper remains in the dextrous workspace' is false for the
+    Puma560 and for the paper's own arm (a3 = d3 = 0) alike: the shell [P_min, P_max] reaches over the
+    shoulder, where rho = 0 and det J_B = -a2 (d4 c3 + a3 s3) rho = 0 (the paper's f_C(alpha) = 0). At
+    q = (0.3, q2, -2.6) rad with rho(q2) = 0: q2 = 2.109 rad, P = 0.757 m on the Puma560 (the wrist on the
+    cylinder of radius d3 around axis 1), q2 = 2.085 rad, P = 0.752 m on the paper's arm (on axis 1)."""
+    g = arm.geometry if arm_kind == "puma560" else arm.geometry._replace(a3=0.0, d3=0.0)
     q = np.array([0.3, 0.0, -2.6, 0.0, 0.0, 0.0])
-    # q2 with rho = a2 c2 + a3 c23 - d4 s23 = 0, by bisection on [1.4, 2.4] rad
-    lo, hi = 1.4, 2.4
+    lo, hi = 1.4, 2.4  # q2 with rho = a2 c2 + a3 c23 - d4 s23 = 0, by bisection
     for _ in range(80):
         mid = 0.5 * (lo + hi)
-        rho = kin.planar_terms(g, mid, q[2])[0]
-        lo, hi = (mid, hi) if rho > 0 else (lo, mid)
+        lo, hi = (mid, hi) if kin.planar_terms(g, mid, q[2])[0] > 0 else (lo, mid)
     q[1] = lo
-    P = np.linalg.norm(kin.wrist_in_shoulder(g, q))
+    e = kin.wrist_in_shoulder(g, q)
+    P = float(np.linalg.norm(e))
+    assert (q[1], P) == pytest.approx((2.109, 0.757) if arm_kind == "puma560" else (2.085, 0.752), abs=0.0005)
     assert 0.42 < P < 0.84  # inside the default workspace
     assert abs(kin.jacobian_determinant(g, q)) < 1e-9
-    e = kin.wrist_in_shoulder(g, q)
     assert math.hypot(e[0], e[1]) == pytest.approx(g.d3, abs=1e-9)
+    if arm_kind == "papers_arm":  # the paper's own determinant l2 l3 sin(alpha3) f_C(alpha)
+        assert abs(kin.paper_determinant(g.a2, g.d4, kin.paper_angles(q))) < 1e-9
 
 
 # --- Sec. 3: the band's height --------------------------------------------------------------------

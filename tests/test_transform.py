@@ -22,7 +22,7 @@ from mmsim.paths.transformed import PlanarMotion, Transformed
 from mmsim.scenario.transform import mirrored_arm_q, transform_scenario
 from mmsim.scenario.types import Obstacle, OdometryNoise, Push, Scenario, Start
 
-from support import HOME_Q, PUMA
+from support import HOME_Q, PUMA, SCENARIOS
 
 FD_STEP = 1e-6  # central differences in s
 TOL_FD = 1e-6
@@ -135,7 +135,7 @@ def _frame_run(name: str, controller: str, motion: str | None, duration: float):
     from mmsim.scenario.loader import load_scenario, with_overrides
     from mmsim.sim.runner import Runner
 
-    sc = with_overrides(load_scenario(name), duration=duration)
+    sc = with_overrides(load_scenario(SCENARIOS / f"{name}.toml"), duration=duration)
     if motion is not None:
         sc = transform_scenario(sc, FRAMES[motion])
     return Runner(sc, controller=controller).run()
