@@ -109,7 +109,8 @@ def test_from_a_start_turned_round_the_errors_settle_at_the_same_equilibria_but_
         assert np.mean(r.telemetry[key][late]) == pytest.approx(np.mean(ref.telemetry[key][ref_late]), abs=tol), key
     assert np.mean(r.telemetry["rho_B"][late]) > 0.05  # a lag, not zero
     assert np.max(np.abs(r.telemetry["dtheta_B"][late])) < 1e-3
-    assert r.first_violation_s is not None and r.first_violation_s < 1.5 and ref.violations == 0
+    assert r.first_violation_s is not None and r.first_violation_s < 1.5 and r.min_margin < -0.05
+    assert ref.violations == 0
 
 
 # --- "robust to measurement errors" (Introduction, Sec. 3) ------------------------------------------

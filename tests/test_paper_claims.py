@@ -6,6 +6,8 @@ equations (a calibration dropped, the exponential dropped, cos(dtheta_B) dropped
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -297,14 +299,14 @@ def test_under_the_planner_cos_Delta_r_minus_theta_Br_is_minus_one():
 
 
 def test_the_R_min_side_fails_like_the_R_max_side():
-    """On the U-turn the reference points come closer than R_min, and there rho_r keeps falling on many
-    ticks: the base's term (about -0.167 m/s: the planner always pulls in) outweighs the arm's."""
+    """On the U-turn the reference points come to 0.157 m, far inside R_min, and there rho_r keeps falling on
+    41 % of the ticks: the base's term (about -0.167 m/s: the planner always pulls in) outweighs the arm's."""
     sc, r = run("u_turn")
     tm = r.telemetry
     inside = tm["rho_r"] < sc.gains.R_min
     total = tm["rho_r_dot_base"] + tm["rho_r_dot_arm"]
-    assert inside.sum() > 100 and np.min(tm["rho_r"]) < 0.2
-    assert np.mean(total[inside] < 0.0) > 0.3
+    assert inside.sum() > 100 and float(np.min(tm["rho_r"])) == pytest.approx(0.157, abs=0.001)
+    assert float(np.mean(total[inside] < 0.0)) == pytest.approx(0.41, abs=0.01)
     assert np.median(tm["rho_r_dot_base"][inside]) == pytest.approx(-0.167, abs=0.005)
 
 
@@ -395,3 +397,24 @@ def test_the_fixed_band_holds_on_a_path_whose_height_changes():
     proj, (blo, bhi) = r.projected_distance(), r.projected_bounds()
     assert r.violations == 0 and np.all((proj >= blo) & (proj <= bhi))
     assert np.ptp(r.wrist[:, 2]) > 0.25
+
+
+# --- docs/paper.md, section 8: the defaults are mmsim's own ---------------------------------------
+
+
+def test_the_documented_defaults_are_the_dataclasses_defaults():
+    """The paper gives no numbers; docs/paper.md lists mmsim's defaults, each with its reason: the table
+    names every gain, the workspace bounds and the rates, with the values the code uses."""
+    from mmsim.scenario.types import Rates, Workspace
+
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "paper.md").read_text()
+    section = doc.split("## 8. ", 1)[1]
+    rows = dict(re.findall(r"^\| `(\w+\.\w+)` \| ([-\d.e]+) ", section, flags=re.MULTILINE))
+    tables = {"gains": Gains(), "workspace": Workspace(), "rates": Rates()}
+    expected = {f"gains.{k}" for k in ("v_A0", "v_B0", "alpha_A", "alpha_B", "gamma", "k_A", "k_B", "mu_A",
+                                       "mu_B", "R_min", "R_max", "coordination_width")}
+    expected |= {"workspace.P_min", "workspace.P_max", "workspace.shoulder_margin", "rates.sim_dt", "rates.ctrl_dt"}
+    assert set(rows) == expected
+    for key, value in rows.items():
+        table, name = key.split(".")
+        assert float(value) == getattr(tables[table], name), key
