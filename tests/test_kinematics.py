@@ -246,10 +246,11 @@ def test_horizontal_distance_is_never_below_d3(robot, rng):
 
 
 def test_the_printed_workspace_formulas_are_wrong(model, robot, rng):
-    """Sec. 3 prints the shell as (x_A - x_B)^2 + (y_A - y_B)^2 + (z_A - y_B)^2 (a typo for z_A - z_S, the
-    shoulder's height) and its projection as [(z_A - h)^2 - P_min^2, P_max^2 - (z_A - h)^2]: at the
-    shoulder's height its lower end is -P_min^2, no inner bound at all. The corrected forms are what the
-    simulated sites give (docs/paper.md, corrections C4 and C5)."""
+    """Sec. 3's shell formula is garbled in the text we have, its height term reading (z_A - y_B)^2 (the test
+    tries that reading); whatever was printed, the height must be z_A - z_S, from the shoulder. Its
+    projection is printed as [(z_A - h)^2 - P_min^2, P_max^2 - (z_A - h)^2]: at the shoulder's height its
+    lower end is -P_min^2, no inner bound at all. The corrected forms are what the simulated sites give
+    (docs/paper.md, corrections C4 and C5)."""
     data = mujoco.MjData(model)
     zs = robot.geometry.shoulder_height_m
     for base, q in zip(random_base_pose(rng, 50), random_arm_q(rng, robot, 50)):

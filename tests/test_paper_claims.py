@@ -385,8 +385,8 @@ def test_J_B_is_singular_inside_the_3d_dextrous_shell(arm, arm_kind):
 
 
 def test_the_fixed_band_holds_on_a_path_whose_height_changes():
-    """The paper lets R_min and R_max depend on the gripper's height; mmsim keeps them fixed and checks at
-    load that [R_min, R_max] lies inside the projected bounds at every height of the path. On a helix
+    """The paper lets R_min and R_max depend on the gripper's height; mmsim keeps them fixed by default and
+    checks at load that [R_min, R_max] lies inside the projected bounds at every height of the path. On a helix
     rising 0.3 m, the paper's controller keeps the actual horizontal distance inside R_min(z), R_max(z)."""
     path = Arc((0.55, 0.6), 0.75, -math.pi / 2, 3 * math.pi, 0.85, 1.15)
     sc = Scenario(name="helix", source="", path=path, duration=60.0)

@@ -69,8 +69,9 @@ class PaperBaseLaw(BaseLaw):
         self.theta_Bd = theta_B
 
     def heading_error(self, dx: float, dy: float, rho_B: float, theta_B: float) -> float:
-        """dtheta_B = theta_Bd - theta_B wrapped to (-pi, pi] [rad]; theta_Bd = atan2(dy, dx) is held while
-        rho_B ~ 0, where it is undefined. (dx, dy): base reference minus base [m]."""
+        """dtheta_B = theta_Bd - theta_B wrapped to (-pi, pi] [rad], as printed too (docs/paper.md, section 5);
+        theta_Bd = atan2(dy, dx) is held while rho_B ~ 0, where it is undefined. (dx, dy): base reference
+        minus base [m]."""
         if rho_B > THETA_BD_HOLD_M:
             self.theta_Bd = math.atan2(dy, dx)
         return math.remainder(self.theta_Bd - theta_B, 2.0 * math.pi)
