@@ -16,11 +16,11 @@ import pytest
 
 from mmsim.control.coordinated import WRIST_HOLD_GAIN, Errata
 from mmsim.control.guarded import GuardedController
-from mmsim.control.paper import PaperBaseLaw, PaperController, PaperReferenceLaw
+from mmsim.control.paper import PaperBaseLaw, PaperController, PaperReferenceLaw, PrintedController
 from mmsim.model import kinematics as kin
 from mmsim.model import workspace as wsp
 from mmsim.paths import Arc, Line
-from mmsim.scenario.types import Gains, Guard, Start, Workspace
+from mmsim.scenario.types import Gains, Guard, Printed, Start, Workspace
 
 from conftest import random_arm_q, random_base_pose
 from support import HOME_Q, coordination, make_setup, observe, telemetry
@@ -37,9 +37,10 @@ RATE_TOL = 1e-12  # [1/s] s_A_dot against its closed form
 ZERO_CMD_TOL = 1e-12  # [m/s, rad/s] the command at zero error
 JQ_TOL = 1e-9  # [m/s] J q_dot + F against k_A (r_Ad - r_A)
 RHO_R_STEP_TOL = 1e-6  # [m] rho_r's change per tick against dt (base + arm terms): O(dt^2 |rho_r''|)
-# The printed heading law's steady error on a straight reference of heading h is |h| / (1 + k_B) (from
-# omega = k_B dtheta + theta_Bd = 0 with theta_B = h); the simulated one is at least this share of it.
-PRINTED_ERROR_SHARE = 0.9
+# The printed heading law's steady state on a straight reference of heading h: omega = k_B dtheta + theta_Bd
+# = 0 with theta_B = h gives dtheta = -h / (1 + k_B) and theta_Bd = h k_B / (1 + k_B), so |dtheta| = theta_Bd
+# / k_B. The simulated one is within this of it [rad] (the eps guard and Euler's step).
+PRINTED_STEADY_TOL_RAD = 1e-3
 CORRECTED_LATE_ERROR_RAD = 1e-6
 
 
@@ -108,27 +109,47 @@ HEADINGS = {"heading_29deg": 0.5, "heading_57deg": 1.0, "heading_115deg": 2.0}
 @pytest.mark.parametrize("h", HEADINGS.values(), ids=HEADINGS.keys())
 def test_printed_heading_law_leaves_a_large_error_the_corrected_one_removes(arm, h):
     """docs/paper.md C1: omega_B = k_B dtheta + theta_Bd (an angle added to a rate) leaves the base turned
-    away from its reference, by about |h| / (1 + k_B) on a straight reference of heading h; the corrected
+    away from its reference: on a straight reference of heading h it settles at dtheta_B = -h / (1 + k_B),
+    theta_Bd = h k_B / (1 + k_B), so |dtheta_B| = theta_Bd / k_B (not theta_Bd / (1 + k_B)); the corrected
     law (theta_Bd_dot) removes the error."""
     g = Gains()
+    k_B = g.k_B
     pose, ref_vel = (-0.1 * math.cos(h), -0.1 * math.sin(h), h), (0.15 * math.cos(h), 0.15 * math.sin(h))
     printed = _simulate_base(_controller(arm, g), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel, printed=True)
     corrected = _simulate_base(_controller(arm, g), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel)
-    late = printed[:, 0] > 10.0
-    assert np.min(np.abs(printed[late, 1])) >= PRINTED_ERROR_SHARE * abs(h) / (1.0 + g.k_B)
+    late = printed[:, 0] > 15.0
+    np.testing.assert_allclose(printed[late, 1], -h / (1.0 + k_B), atol=PRINTED_STEADY_TOL_RAD)
+    np.testing.assert_allclose(printed[late, 4], h * k_B / (1.0 + k_B), atol=PRINTED_STEADY_TOL_RAD)
     assert np.max(np.abs(corrected[late, 1])) <= CORRECTED_LATE_ERROR_RAD
 
 
-def test_printed_heading_law_error_reaches_1_2_rad(arm):
-    """The number of docs/paper.md C1: on a reference heading 172 degrees the printed law leaves about 1.2 rad."""
+def test_printed_heading_law_oscillates_on_a_reference_heading_172_degrees(arm):
+    """docs/paper.md C1: at h = 3 rad (172 degrees) the printed law does not settle at h / (1 + k_B) = 1 rad;
+    its error oscillates between 0.75 and 1.19 rad (the 1.2 rad sometimes quoted is the peak)."""
     h = 3.0
     pose, ref_vel = (-0.1 * math.cos(h), -0.1 * math.sin(h), h), (0.15 * math.cos(h), 0.15 * math.sin(h))
     printed = _simulate_base(_controller(arm), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel, printed=True)
     corrected = _simulate_base(_controller(arm), pose, (0.0, 0.0), 20.0, ref_velocity=ref_vel)
-    late = printed[:, 0] > 10.0
-    assert np.max(np.abs(printed[late, 1])) == pytest.approx(1.2, abs=0.05)
-    assert np.min(np.abs(printed[late, 1])) > 0.5
-    assert np.max(np.abs(corrected[late, 1])) <= CORRECTED_LATE_ERROR_RAD
+    late = np.abs(printed[printed[:, 0] > 10.0, 1])
+    assert np.min(late) == pytest.approx(0.75, abs=0.01) and np.max(late) == pytest.approx(1.19, abs=0.01)
+    assert np.max(np.abs(corrected[corrected[:, 0] > 10.0, 1])) <= CORRECTED_LATE_ERROR_RAD
+
+
+@pytest.mark.parametrize("printed", [False, True], ids=["corrected", "printed"])
+def test_both_heading_laws_wrap_dtheta_B(arm, printed):
+    """dtheta_B = theta_Bd - theta_B is wrapped to (-pi, pi] by both laws (docs/paper.md, section 5): the
+    measured heading theta_B is not wrapped (the base's yaw joint turns freely), theta_Bd = atan2 is, and
+    the raw difference would send a base that has turned round once spinning back. With theta_B = 0.1 + 4 pi
+    and the reference straight ahead at 0.1 rad, dtheta_B is 0 and the command is that of theta_B = 0.1."""
+    law = PaperBaseLaw(Gains(), Errata(heading_law=printed))
+    here = coordination(x_Bd=math.cos(0.1), y_Bd=math.sin(0.1), rho_B=1.0, theta_B=0.1)
+    turned = here._replace(theta_B=0.1 + 4.0 * math.pi)
+    law.reset(0.1)
+    v0, w0, _, d0 = law.command(here, 0.0, 0.0)
+    law.reset(0.1 + 4.0 * math.pi)
+    v1, w1, _, d1 = law.command(turned, 0.0, 0.0)
+    assert d0 == pytest.approx(0.0, abs=1e-12) and d1 == pytest.approx(0.0, abs=1e-12)
+    assert (v1, w1) == pytest.approx((v0, w0), abs=1e-12)
 
 
 BASE_GAINS = {
@@ -179,7 +200,7 @@ class _NoExponential(PaperReferenceLaw):  # s_B_dot = S_BA c_B: e^{-alpha_B rho_
 def _eq12_ode_residual(g, sim, S_BA, heading) -> float:
     """Largest |rho_B_dot - (-gamma cos^2(dth) rho + S_BA c_B e^{-alpha_B rho} v_B0 cos(theta_Bd - theta_Br))|
     along a kinematic run [m/s], with theta_Br the base path's heading and the scenario's c_B."""
-    t, dth, rho, theta_Bd = sim[:, 0], sim[:, 1], sim[:, 2], sim[:, 4]
+    dth, rho, theta_Bd = sim[:, 1], sim[:, 2], sim[:, 4]
     rhs = (-g.gamma * np.cos(dth) ** 2 * rho
            + S_BA * g.c_B_value * np.exp(-g.alpha_B * rho) * g.v_B0 * np.cos(theta_Bd - heading))
     return float(np.max(np.abs(np.diff(rho) / KIN_DT - rhs[:-1])))
@@ -361,3 +382,96 @@ def test_telemetry_rate_terms_predict_rho_r(arm):
     np.testing.assert_allclose(np.diff(rho_r), CTRL_DT * (base + arm)[:-1], atol=RHO_R_STEP_TOL)
     np.testing.assert_allclose(base, -g.v_B0 * s_B_dot, atol=1e-15)
     assert np.ptp(arm) > 0.01  # the arm term does vary along the arc: the check is not vacuous
+
+
+# --- what `printed` keeps, the band's height, S_BA's jump -----------------------------------------
+
+
+def _one_tick(ctl, base=(0.0, 0.0, 0.2), q=HOME_Q) -> dict[str, float]:
+    ctl.reset(observe(base, q))
+    return telemetry(ctl, ctl.step(observe(base, q)))
+
+
+def test_printed_is_the_algorithm_as_printed(arm):
+    """`printed` keeps C1 (omega_B = k_B dtheta_B + theta_Bd), C2 (theta_Ar = atan2(p', q')), C3 (S_AB with
+    +) and C7 (c_A = 1), each computed here from the state: a `printed` with any of them corrected fails."""
+    g = Gains()
+    path = Line((0.45, 0.1, 0.95), (0.45 + 3.0 * math.cos(0.5), 0.1 + 3.0 * math.sin(0.5), 0.95))  # heading 0.5
+    ref = (-0.3, 0.25)
+    ctl = PrintedController(make_setup(arm, path, gains=g, start=Start(base_pose=(0.0, 0.0, 0.2), base_reference=ref)))
+    tm = _one_tick(ctl)
+    # C1, on the base law itself (the tick's command is ramped from rest)
+    theta_Bd = math.atan2(ref[1], ref[0])
+    dtheta = math.remainder(theta_Bd - 0.2, 2 * math.pi)
+    state = coordination(x_Bd=ref[0], y_Bd=ref[1], rho_B=math.hypot(*ref), theta_B=0.2)
+    ctl.base_law.reset(0.2)
+    assert ctl.base_law.command(state, 0.0, 0.0)[1] == pytest.approx(g.k_B * dtheta + theta_Bd, abs=1e-12)
+    # C2 and C3: the printed heading of the path and the printed sign
+    p1, q1 = math.cos(0.5), math.sin(0.5)
+    Delta_r = math.atan2(ref[1] - 0.1, ref[0] - 0.45)
+    rho_r = math.hypot(ref[0] - 0.45, ref[1] - 0.1)
+    S_AB = 1.0 + math.copysign(1.0, math.cos(Delta_r - math.atan2(p1, q1))) * math.exp(g.mu_A * (g.R_min - rho_r))
+    assert tm["S_AB"] == pytest.approx(S_AB, rel=1e-12)
+    # C7: at rho_A = 0 and S_AB = 1 the gripper reference runs at v_A0 / |r_A'|, uncalibrated
+    assert ctl.reference_law.gripper_rate(coordination(S_AB=1.0, rho_A=0.0, speed_A=1.0)) == pytest.approx(g.v_A0)
+
+
+def test_the_height_band_follows_the_gripper_reference(arm):
+    """gains.height_band_margin = m: each tick's band is the workspace [P_min + m, P_max - m] outside the
+    cylinder d3 + shoulder_margin + m projected at the gripper reference's height (mmsim.model.workspace),
+    and S_AB uses it; `printed` takes the interval as printed (C5), its inner bound 0."""
+    m, ws = 0.03, Workspace()
+    g = Gains(height_band_margin=m)
+    path = Line((0.55, -0.15, 0.75), (3.55, -0.15, 1.35))
+    z_S, r = arm.geometry.shoulder_height_m, arm.geometry.d3 + ws.shoulder_margin + m
+    for s_A in (0.0, 1.5, 3.0):
+        start = Start(base_reference=(0.0, 0.0), s_A=s_A)
+        tm = _one_tick(PaperController(make_setup(arm, path, gains=g, start=start)))
+        lo, hi = wsp.projected_bounds(ws.P_min + m, ws.P_max - m, tm["z_Ad"] - z_S, r)
+        assert (tm["R_min"], tm["R_max"]) == pytest.approx((float(lo), float(hi)), abs=1e-12)
+        # under the planner the gripper reference runs away from the base reference: cos(...) < 0
+        assert tm["S_AB"] == pytest.approx(1.0 + math.exp(g.mu_A * (float(lo) - tm["rho_r"])), rel=1e-12)
+        printed = _one_tick(PrintedController(make_setup(arm, path, gains=g, start=start)))
+        dz = printed["z_Ad"] - z_S
+        assert printed["R_min"] == pytest.approx(math.sqrt(max(0.0, dz * dz - (ws.P_min + m) ** 2)), abs=1e-12)
+        assert printed["R_max"] == pytest.approx(float(hi), abs=1e-12)
+
+
+def test_only_printed_takes_S_BA_jump(arm):
+    """printed.S_BA_jump gives `printed` the printed S_BA at R_max + 5 mm (inside the 2 cm smoothing):
+    1 + e^{mu_B}, where the smoothed one is 1 + e^{mu_B / 4}; `paper` ignores the option."""
+    g = Gains()
+    path = Line((0.55, -0.15, 0.95), (3.55, -0.15, 0.95))
+    start = Start(base_reference=(0.55 - (g.R_max + 0.005), -0.15))
+    jump = {}
+    for cls in (PrintedController, PaperController):
+        for on in (False, True):
+            setup = make_setup(arm, path, gains=g, start=start)
+            setup = dataclasses.replace(setup, scenario=dataclasses.replace(setup.scenario, printed=Printed(on)))
+            jump[cls.__name__, on] = _one_tick(cls(setup))["S_BA"]
+    smoothed = 1.0 + math.exp(-g.mu_B * (-0.005 / g.coordination_width))
+    assert jump["PrintedController", True] == pytest.approx(1.0 + math.exp(g.mu_B), rel=1e-12)
+    for key in (("PrintedController", False), ("PaperController", False), ("PaperController", True)):
+        assert jump[key] == pytest.approx(smoothed, rel=1e-12), key
+
+
+STARTS = {"ahead_0.5m": (0.5, 0.0), "behind_left_5m": (5.0, 2.6), "behind_right_5m": (5.0, -2.6),
+          "beside_2m": (2.0, 1.6), "ahead_5m": (5.0, 0.3), "behind_0.3m": (0.3, 3.0)}
+
+
+@pytest.mark.parametrize("start", STARTS.values(), ids=STARTS.keys())
+def test_from_any_start_the_base_settles_at_the_same_lag_not_at_zero(arm, start):
+    """'Globally stable' (Introduction, Conclusions) as far as Sec. 4.1 shows it: from any distance and any
+    heading error (here up to 172 degrees and 5 m) rho_B and dtheta_B stay within eq. (12)'s bound and
+    settle at the same rho_B = v_B0 / gamma (S_BA = 1) and dtheta_B = 0: an ultimate bound, not zero error
+    (footnote 5: no global asymptotic stability)."""
+    g = Gains()
+    distance, bearing = start  # the base at this distance [m] from its reference, the reference at this
+    heading = 0.4  # bearing [rad] from the base's heading; the reference moves along `heading`
+    pose = (-distance * math.cos(bearing), -distance * math.sin(bearing), 0.0)
+    sim = _simulate_base(_controller(arm, g), pose, (0.0, 0.0), 8.0, S_BA=1.0, heading=heading)
+    t, dth, rho = sim[:, 0], sim[:, 1], sim[:, 2]
+    grow = math.exp(g.gamma * dth[0] ** 2 / (2.0 * g.k_B))
+    bound = np.exp(g.gamma * (dth[0] ** 2 / (2.0 * g.k_B) - t)) * rho[0] + g.c_B_value * g.v_B0 / g.gamma * grow
+    assert np.all(rho <= bound + EQ12_SLACK)
+    assert rho[-1] == pytest.approx(g.v_B0 / g.gamma, rel=1e-4) and abs(dth[-1]) < 1e-4

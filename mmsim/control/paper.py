@@ -69,8 +69,9 @@ class PaperBaseLaw(BaseLaw):
         self.theta_Bd = theta_B
 
     def heading_error(self, dx: float, dy: float, rho_B: float, theta_B: float) -> float:
-        """dtheta_B = theta_Bd - theta_B wrapped to (-pi, pi] [rad]; theta_Bd = atan2(dy, dx) is held while
-        rho_B ~ 0, where it is undefined. (dx, dy): base reference minus base [m]."""
+        """dtheta_B = theta_Bd - theta_B wrapped to (-pi, pi] [rad], as printed too (docs/paper.md, section 5);
+        theta_Bd = atan2(dy, dx) is held while rho_B ~ 0, where it is undefined. (dx, dy): base reference
+        minus base [m]."""
         if rho_B > THETA_BD_HOLD_M:
             self.theta_Bd = math.atan2(dy, dx)
         return math.remainder(self.theta_Bd - theta_B, 2.0 * math.pi)
@@ -104,12 +105,20 @@ class PaperController(CoordinatedController):
     errata_kept = Errata()
 
     def __init__(self, setup: ControllerSetup):
-        gains, errata = setup.scenario.gains, self.errata_kept
+        gains, errata = setup.scenario.gains, self.kept_errata(setup)
         super().__init__(setup, reference_law=PaperReferenceLaw(gains, errata), base_law=PaperBaseLaw(gains, errata),
                          errata=errata)
 
+    def kept_errata(self, setup: ControllerSetup) -> Errata:
+        """The printed errors this controller keeps on this scenario."""
+        return self.errata_kept
+
 
 class PrintedController(PaperController):
-    """`--controller printed`: the algorithm exactly as printed, its errors included."""
+    """`--controller printed`: the algorithm exactly as printed, its errors included; the scenario's
+    `printed.S_BA_jump` takes S_BA's smoothing away too."""
 
     errata_kept = PRINTED
+
+    def kept_errata(self, setup: ControllerSetup) -> Errata:
+        return self.errata_kept._replace(S_BA_jump=setup.scenario.printed.S_BA_jump)
