@@ -10,7 +10,7 @@ its printed formulas are wrong (docs/paper.md), with a guarded variant that hold
 The names below are imported on first use, so `import mmsim.model.kinematics` stays free of MuJoCo.
 """
 
-__version__ = "0.1.0"  # the one place the version is written (pyproject.toml and `mmsim --version` read it)
+__version__ = "0.2.0"  # the one place the version is written (pyproject.toml and `mmsim --version` read it)
 # The distribution's name on the package index, which install hints name ("mmsim" there is another project).
 DISTRIBUTION = "mmsim-xr4000"
 
