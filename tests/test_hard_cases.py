@@ -41,7 +41,7 @@ CORPUS = {
                                  'sigma_yaw_deg = 0.5\nbias = [0.03, -0.02, 1.5]\n'
                                + '[[disturbances]]\ntype = "actuator_weakness"\nstart = 5\nend = 20\njoint = "base"\n'
                                  'fraction = 0.3\n'),
-    "tight_workspace": "duration = 40\n" + U_TURN + "[workspace]\nP_min = 0.55\nP_max = 0.72\n[gains]\nR_min = 0.5\nR_max = 0.56\n",
+    "tight_workspace": "duration = 40\n" + U_TURN + "[workspace]\nP_min = 0.55\nP_max = 0.72\n[gains]\nR_min = 0.5\nR_max = 0.55\n",
     "high_gains_and_speed": "duration = 25\n" + U_TURN + "[gains]\nk_A = 60\ngamma = 6\nk_B = 6\nv_A0 = 0.5\nv_B0 = 0.5\n",
     "control_at_10_Hz": "duration = 45\n" + U_TURN + "[rates]\nctrl_dt = 0.1\nlog_dt = 0.1\n[gains]\nk_A = 3\nk_B = 3\n",
     "helix": "duration = 70\n" + HELIX,
