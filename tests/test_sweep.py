@@ -10,14 +10,16 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mmsim.cli import main
 from mmsim.errors import MmsimError
 from mmsim.scenario.types import ActuatorWeakness, BaseHold, Obstacle, OdometryNoise, Push
-from mmsim.scenario.loader import load_scenario, parse_scenario
+from mmsim.scenario.loader import load_scenario, parse_scenario, read_scenario
 from mmsim.cli.sweep_command import TABLE_ALL, WORST_SHOWN, format_table
 from mmsim.output.verdict import Verdict
+from mmsim.scenario.parameters import SWEPT
 from mmsim.sweep import Trial, aggregate, apply_trial, draw_trials, run_trials
 
 from conftest import SEED
@@ -363,3 +365,237 @@ def test_cli_sweep_in_a_subprocess_notes_missing_ranges_and_draws_no_progress_ba
     assert "declares no [sweep] ranges" in proc.stderr and "\r" not in proc.stderr
     assert len(proc.stdout.splitlines()) == 4 + 2  # the table, the totals, a reason per failed trial
     assert proc.stderr.splitlines()[-1].startswith("mmsim: 2 of 2 trials failed; worst: incomplete:")
+
+
+# --- sweeps over the controller and the task ------------------------------------------------------
+
+# What draw_trials drew before [sweep.gains], ctrl_dt and path_scale existed (the code of that time, seeds 0
+# and 7): old sweeps must reproduce, trial for trial.
+BEFORE_EVERYTHING_SEED_0 = [
+    Trial(0, 1722792823, (-0.07346513904580076, 0.08893703545993015, -0.19603376605522269),
+          (-0.46214182491017963, 1.9135022184310744, 2.1280544213403747, 2.5277491864129926, None,
+           -0.3386570794914876, -1.7989922807355467),
+          (1.1480380975872828, 0.7686967205884168, 0.589974095648579, 0.6166438602320764, None, 0.9664679327573252,
+           None),
+          (None, 2.1981183921677454, 2.777163020386831, 1.7718738982494666)),
+    Trial(2, 1409566257, (-0.16651022057395004, 0.04704611655304708, 0.10620551167133307),
+          (-1.5230450907247928, 2.6858565704300608, -2.9648517746718963, 2.66219028935338, None, 1.793369221961548,
+           -0.6084307458356957),
+          (0.9869796046952206, 0.8410327007976773, 0.8621459448807814, 1.2270419259806982, None, 0.5297769929111151,
+           None),
+          (None, 1.2162049829934793, 2.626872338144998, 1.2299694879851844)),
+]
+BEFORE_BASE_STUCK_SEED_7 = [
+    Trial(0, 655775176, (-0.08938122334871919, 0.01827022348597933, 0.12874426231203354), (2.752076002514956,),
+          (0.5460319040070458,), (None,)),
+    Trial(1, 1463287113, (-0.08809163866569157, -0.055462212001806836, -0.12791832168197417), (-4.866170647153642,),
+          (0.9128029718958451,), (None,)),
+    Trial(2, 851770634, (-0.002644345407121912, -0.09314720428144217, 0.06217955829831723), (1.714269428593897,),
+          (0.3702962097035176,), (None,)),
+]
+STUDY = """
+ctrl_dt = [0.004, 0.02]
+path_scale = [0.8, 1.25]
+
+[sweep.gains]
+gamma = [1.0, 4.0]
+k_B = [1.0, 4.0]
+k_A = [2.0, 8.0]
+alpha_A = [1.0, 4.0]
+alpha_B = [1.0, 4.0]
+mu_A = [10.0, 40.0]
+mu_B = [1.0, 4.0]
+v_A0 = [0.1, 0.2]
+v_B0 = [0.1, 0.2]
+R_center = [0.5, 0.56]
+R_width = [0.1, 0.16]
+"""
+
+
+def _with_sweep(text: str, extra: str, name: str = "study.toml"):
+    """The scenario text with `extra` added to its [sweep] table (sub-tables after it)."""
+    i = extra.find("[sweep.")
+    keys, tables = (extra, "") if i < 0 else (extra[:i], extra[i:])
+    return parse_scenario(text.replace("[sweep]\n", "[sweep]\n" + keys, 1) + "\n" + tables, name)
+
+
+@pytest.fixture(scope="module")
+def study():
+    """EVERYTHING with every controller and task parameter swept as well."""
+    return _with_sweep(EVERYTHING, STUDY)
+
+
+def _old_fields(t: Trial) -> Trial:
+    return dataclasses.replace(t, parameters=())
+
+
+def test_old_sweeps_draw_what_they_drew_before_and_the_new_ranges_change_none_of_it(everything, study):
+    assert draw_trials(everything, 3, 0)[0::2] == BEFORE_EVERYTHING_SEED_0
+    assert draw_trials(read_scenario(BASE_STUCK), 3, 7) == BEFORE_BASE_STUCK_SEED_7
+    # sweeping every parameter as well leaves the offsets, windows, magnitudes and seeds as they were
+    assert [_old_fields(t) for t in draw_trials(study, 3, 0)[0::2]] == BEFORE_EVERYTHING_SEED_0
+    stuck = _with_sweep(BASE_STUCK.read_text(), "[sweep.gains]\nk_A = [2.0, 8.0]\n")
+    assert [_old_fields(t) for t in draw_trials(stuck, 3, 7)] == BEFORE_BASE_STUCK_SEED_7
+
+
+def test_parameters_are_drawn_in_their_ranges_and_trial_k_does_not_depend_on_n(study):
+    ranges = {name: (lo, hi) for name, lo, hi in study.sweep.parameters}
+    assert list(ranges) == list(SWEPT)  # all of them, in SWEPT's order
+    trials = draw_trials(study, 200, SEED)
+    assert draw_trials(study, 7, SEED) == trials[:7] and draw_trials(study, 300, SEED)[:200] == trials
+    for name, (lo, hi) in ranges.items():
+        values = np.array([t.values[name] for t in trials])
+        assert lo <= values.min() and values.max() <= hi, name
+        assert values.min() < lo + 0.1 * (hi - lo) and values.max() > hi - 0.1 * (hi - lo), name  # the range is used
+
+
+def test_each_parameter_has_a_stream_of_its_own(everything, study):
+    """A parameter's draws depend neither on which others are swept nor on the disturbances, and are
+    independent of the other draws."""
+    trials = draw_trials(study, 400, SEED)
+    k_A = [t.values["k_A"] for t in trials]
+    alone = _with_sweep(EVERYTHING, "[sweep.gains]\nk_A = [2.0, 8.0]\n")
+    assert [t.values["k_A"] for t in draw_trials(alone, 400, SEED)] == k_A
+    no_disturbances = dataclasses.replace(alone, disturbances=(), obstacles=())
+    assert [t.values["k_A"] for t in draw_trials(no_disturbances, 400, SEED)] == k_A
+    columns = {name: [t.values[name] for t in trials] for name in SWEPT if name != "ctrl_dt"}
+    columns.update(dx=[t.base_offset[0] for t in trials], shift=[t.window_shift[0] for t in trials])
+    corr = np.corrcoef(np.array(list(columns.values())))
+    off_diagonal = np.abs(corr[~np.eye(len(columns), dtype=bool)])
+    worst = dict(zip(columns, np.round(np.abs(corr - np.eye(len(columns))).max(1), 2)))
+    assert off_diagonal.max() < 0.25, worst  # 5 standard deviations of the correlation of 400 independent pairs
+
+
+def test_ctrl_dt_is_drawn_among_the_whole_multiples_of_sim_dt():
+    sc = parse_scenario(EVERYTHING.replace("[path]", "[rates]\nsim_dt = 0.002\nlog_dt = 0.05\n\n[path]")
+                        .replace("[sweep]\n", "[sweep]\nctrl_dt = [0.005, 0.013]\n"), "dt.toml")
+    drawn = [t.values["ctrl_dt"] for t in draw_trials(sc, 400, SEED)]
+    steps = [round(dt / 0.002) for dt in drawn]
+    assert all(dt == n * 0.002 for dt, n in zip(drawn, steps))  # exactly n sim_dt, as the loader wants
+    counts = {n: steps.count(n) for n in set(steps)}
+    assert set(counts) == {3, 4, 5, 6}  # 6, 8, 10, 12 ms: every multiple in [5, 13] ms, no other
+    assert min(counts.values()) > 400 / 4 * 0.6  # each about equally often (4.6 standard deviations)
+
+
+def test_apply_trial_puts_the_drawn_parameters_in(everything):
+    values = {"gamma": 3.0, "k_B": 1.5, "k_A": 6.0, "alpha_A": 1.2, "alpha_B": 3.5, "mu_A": 30.0, "mu_B": 1.5,
+              "v_A0": 0.12, "v_B0": 0.18, "R_center": 0.53, "R_width": 0.12, "ctrl_dt": 0.025, "path_scale": 1.2}
+    base = draw_trials(everything, 1, SEED)[0]
+    sc = apply_trial(everything, dataclasses.replace(base, parameters=tuple(values.items())))
+    g = sc.gains
+    for name in ("gamma", "k_B", "k_A", "alpha_A", "alpha_B", "mu_A", "mu_B", "v_A0", "v_B0"):
+        assert getattr(g, name) == values[name], name
+    assert (g.R_min, g.R_max) == pytest.approx((0.53 - 0.06, 0.53 + 0.06))
+    assert sc.guard.R_d is None  # the guard's separation follows the band's centre
+    assert sc.rates.ctrl_dt == 0.025 and sc.rates.log_dt == 0.025  # log_dt (0.02) rises to the period
+    assert sc.rates.sim_dt == everything.rates.sim_dt
+    # the path: 1.2 times larger about its start, horizontally; heights, start state, obstacles unchanged
+    start, end = np.array(everything.path.start), np.array(everything.path.end)
+    assert sc.path.position(0.0) == pytest.approx(start)
+    assert sc.path.position(sc.path.s_end) == pytest.approx(np.r_[start[:2] + 1.2 * (end - start)[:2], end[2]])
+    assert sc.start == apply_trial(everything, base).start and sc.obstacles == apply_trial(everything, base).obstacles
+    # only the band's centre: the file's width stays
+    centre_only = apply_trial(everything, dataclasses.replace(base, parameters=(("R_center", 0.52),)))
+    width = everything.gains.R_max - everything.gains.R_min
+    assert (centre_only.gains.R_min, centre_only.gains.R_max) == pytest.approx((0.52 - width / 2, 0.52 + width / 2))
+    assert apply_trial(everything, base).gains == everything.gains  # nothing drawn, nothing changed
+
+
+def test_a_scaled_path_has_the_derivatives_of_its_positions(everything):
+    """Scaled's first and second derivatives against central differences of its own positions, on a curved
+    path (a spline with height changes)."""
+    from mmsim.paths import Scaled, Spline
+
+    spline = Spline(((0.5, -0.2, 0.9), (1.5, 0.3, 1.0), (2.5, 0.1, 0.95), (3.0, 1.0, 1.05)))
+    path, h = Scaled(spline, 0.7), 1e-5
+    for s in np.linspace(0.1, spline.s_end - 0.1, 9):
+        ev = path.evaluate(s)
+        d1 = (path.position(s + h) - path.position(s - h)) / (2 * h)
+        d2 = (path.position(s + h) - 2 * path.position(s) + path.position(s - h)) / h**2
+        assert ev[1] == pytest.approx(d1, abs=1e-6) and ev[2] == pytest.approx(d2, abs=1e-3)
+        assert ev[0][2] == spline.position(s)[2]  # heights kept
+        assert np.hypot(*ev[1][:2]) == pytest.approx(0.7 * np.hypot(*spline.first_derivative(s)[:2]))
+
+
+SWEEP_REJECTIONS = {
+    "unknown gain": ("[sweep.gains]\ngama = [1.0, 2.0]\n", "sweep.gains.gama", "did you mean 'gamma'?"),
+    "the band by its edges": ("[sweep.gains]\nR_max = [0.6, 0.7]\n", "sweep.gains.R_max", "R_center"),
+    "reversed": ("[sweep.gains]\nk_B = [3.0, 2.0]\n", "sweep.gains.k_B", "lo <= hi"),
+    "not positive": ("[sweep.gains]\nmu_A = [0.0, 2.0]\n", "sweep.gains.mu_A[0]", "must be > 0"),
+    "one number": ("[sweep.gains]\nv_A0 = 0.1\n", "sweep.gains.v_A0", "array of 2 numbers"),
+    "no multiple of sim_dt": ("ctrl_dt = [0.0101, 0.0109]\n", "sweep.ctrl_dt", "no whole multiple of rates.sim_dt"),
+    "scale not positive": ("path_scale = [-1.0, 1.0]\n", "sweep.path_scale[0]", "must be > 0"),
+    "scale reversed": ("path_scale = [1.5, 1.0]\n", "sweep.path_scale", "lo <= hi"),
+    "gains not a table": ("gains = 2.0\n", "sweep.gains", "must be a table"),
+}
+
+
+@pytest.mark.parametrize("extra, field, words", SWEEP_REJECTIONS.values(), ids=SWEEP_REJECTIONS)
+def test_bad_parameter_ranges_name_the_field(extra, field, words):
+    from mmsim.errors import ScenarioError
+
+    with pytest.raises(ScenarioError) as info:
+        _with_sweep(EVERYTHING, extra)
+    assert info.value.field == field and words in info.value.message
+    assert str(info.value).startswith("study.toml: ")
+
+
+INFEASIBLE = """
+name = "infeasible"
+duration = 30.0
+
+[path]
+type = "line"
+start = [0.55, -0.15, 0.95]
+end = [4.55, -0.15, 0.95]
+
+[guard]
+margin = 0.0005
+
+[sweep]
+"""
+
+
+def test_a_drawn_trial_the_loader_would_refuse_is_infeasible_and_the_sweep_goes_on():
+    """k_A ctrl_dt >= 1 (the loader's own check), and a ctrl_dt whose guard margin the robot's feasibility
+    check refuses: rows with the loader's reason, not run; a feasible trial between them runs."""
+    from mmsim.scenario.feasibility import minimum_guard_margin
+    from mmsim.model.robot import shipped_robot
+
+    sc = parse_scenario(INFEASIBLE, "infeasible.toml")
+    robot = shipped_robot()
+    slow = 0.1  # [s] 10 Hz: the 0.5 mm margin is too small there, and large enough at 100 Hz
+    assert minimum_guard_margin(robot.geometry, robot.limits, 0.42, slow, 5.0) > 0.0005
+    assert minimum_guard_margin(robot.geometry, robot.limits, 0.42, 0.01, 5.0) < 0.0005
+    base = draw_trials(sc, 3, SEED)
+    trials = [dataclasses.replace(base[0], parameters=(("k_A", 150.0),)),
+              dataclasses.replace(base[1], parameters=(("k_A", 5.0),)),
+              dataclasses.replace(base[2], parameters=(("ctrl_dt", slow),))]
+    rows = run_trials(sc, trials, duration=0.2, workers=1)
+    assert [r["verdict"]["status"] for r in rows] == ["infeasible", "incomplete", "infeasible"]
+    assert rows[0]["verdict"]["reason"].startswith("gains.k_A: k_A * rates.ctrl_dt must be < 1")
+    assert rows[2]["verdict"]["reason"].startswith("guard.margin: 0.0005 m is below")
+    assert all("not run" in r["verdict"]["reason"] for r in rows[0::2])
+    assert [r["sim_time_s"] for r in rows] == [0.0, pytest.approx(0.2), 0.0]
+    assert [r["parameters"] for r in rows] == [{"k_A": 150.0}, {"k_A": 5.0}, {"ctrl_dt": slow}]
+    totals = aggregate(rows)
+    assert totals["infeasible_trials"] == 2 and totals["verdict"]["status"] == "incomplete"  # precedence kept
+    assert _exit(rows[0::2]) == 1  # not run is not ok
+    json.dumps(rows, allow_nan=False)
+
+
+def test_cli_sweep_of_gains_writes_the_drawn_values_in_every_row(tmp_path, capsys):
+    path = tmp_path / "gains.toml"
+    path.write_text(INFEASIBLE + "\n[sweep.gains]\nk_A = [60.0, 140.0]\nmu_B = [1.0, 3.0]\n")
+    out = tmp_path / "trials.json"
+    assert main(["sweep", str(path), "--trials", "4", "--workers", "1", "--duration", "0.2", "--out", str(out)]) == 1
+    table = json.loads(out.read_text())
+    drawn = [t.values for t in draw_trials(load_scenario(path), 4, 0)]
+    assert [r["parameters"] for r in table["trials"]] == drawn
+    assert table["sweep"]["parameters"] == {"k_A": [60.0, 140.0], "mu_B": [1.0, 3.0]}
+    expected = ["infeasible" if d["k_A"] >= 100.0 else "incomplete" for d in drawn]  # k_A * 0.01 s >= 1
+    assert [r["verdict"]["status"] for r in table["trials"]] == expected and len(set(expected)) == 2
+    assert table["aggregate"]["infeasible_trials"] == expected.count("infeasible")
+    printed = capsys.readouterr()
+    assert f"{expected.count('infeasible')} infeasible (not run)" in printed.out
+    assert "declares no [sweep] ranges" not in printed.err

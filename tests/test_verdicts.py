@@ -48,7 +48,8 @@ def test_one_precedence_of_causes():
     assert decide(causes + [Verdict("interrupted", "Ctrl-C", 8.0)]).status == "interrupted"
     assert decide([]) == Verdict("ok", None, None) and decide([]).exit_status == 0
     assert worst([Verdict("ok", None, None), Verdict("incomplete", "x", 1.0), Verdict("fault", "y", 2.0)]).status == "fault"
-    assert [EXIT_STATUS[s] for s in STATUSES] == [130, 1, 3, 1, 0]
+    assert [EXIT_STATUS[s] for s in STATUSES] == [130, 1, 3, 1, 1, 0]  # infeasible: a sweep's trial, not run
+    assert worst([Verdict("infeasible", "k_A", None), Verdict("incomplete", "x", 1.0)]).status == "incomplete"
 
 
 def _write(tmp_path: Path, text: str, name: str = "case.toml") -> Path:

@@ -13,8 +13,8 @@ from mmsim.errors import UsageError
 from mmsim.output.verdict import EXIT_STATUS, Verdict
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_FAULT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
-assert EXIT_STATUS == {"ok": EXIT_OK, "violated": EXIT_FAILED, "incomplete": EXIT_FAILED, "fault": EXIT_FAULT,
-                       "interrupted": EXIT_INTERRUPTED}
+assert EXIT_STATUS == {"ok": EXIT_OK, "violated": EXIT_FAILED, "incomplete": EXIT_FAILED,
+                       "infeasible": EXIT_FAILED, "fault": EXIT_FAULT, "interrupted": EXIT_INTERRUPTED}
 
 
 class Parser(argparse.ArgumentParser):

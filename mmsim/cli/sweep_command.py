@@ -54,7 +54,7 @@ def sweep(args: argparse.Namespace) -> int:
     if args.plot:
         from mmsim.output.sweep_plot import check_plotting
 
-        check_plotting(f"--plot {args.plot}")
+        check_plotting(args.plot)
     scenario = with_overrides(load_scenario(args.scenario), duration=args.duration)
     if scenario.sweep == Sweep():
         sys.stderr.write(f"mmsim: note: {args.scenario} declares no [sweep] ranges; the trials differ only "
@@ -78,10 +78,11 @@ def sweep(args: argparse.Namespace) -> int:
     def m(x):
         return "n/a" if x is None else f"{x:.3f} m"
 
+    not_run = f"{totals['infeasible_trials']} infeasible (not run), " if totals["infeasible_trials"] else ""
     print("\n".join(format_table(rows)))
     print(f"{scenario.name} [{args.controller}, ik {args.ik}], seed {args.seed}: {len(rows)} trials, "
           f"{totals['violating_trials']} violating, {totals['faulted_trials']} faulted, "
-          f"{totals['incomplete_trials']} incomplete, {totals['completed_trials']} completed; min margin "
+          f"{totals['incomplete_trials']} incomplete, {not_run}{totals['completed_trials']} completed; min margin "
           f"{mm(totals['min_margin_m'])}, worst rho_A {m(totals['worst_max_rho_A_m'])}, rho_B "
           f"{m(totals['worst_max_rho_B_m'])}, path error {mm(totals['worst_max_path_error_m'])}; {wall:.1f} s wall")
     failing = sorted((r for r in rows if r["verdict"]["status"] != "ok"), key=_rank)
@@ -96,7 +97,8 @@ def sweep(args: argparse.Namespace) -> int:
             "sweep": {"base_offset_xy_m": sw.base_offset_xy, "base_offset_yaw_deg": math.degrees(sw.base_offset_yaw),
                       "disturbance_shift_s": sw.disturbance_shift,
                       "disturbance_duration_scale": list(sw.disturbance_duration_scale),
-                      "disturbance_magnitude_scale": list(sw.disturbance_magnitude_scale)},
+                      "disturbance_magnitude_scale": list(sw.disturbance_magnitude_scale),
+                      "parameters": {name: [lo, hi] for name, lo, hi in sw.parameters}},
             "windows": window_names(scenario), "aggregate": totals, "trials": rows}
         if args.out:
             write_json_atomic(args.out, payload)

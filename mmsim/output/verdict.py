@@ -4,7 +4,7 @@
 Precedence, first to last: interrupted (the run was cut short by Ctrl-C or SIGTERM: nothing after that
 was simulated), violated (the workspace was left: the property CI asserts, reported even if the run went
 on to fail otherwise), fault (the simulation diverged), incomplete (the path was not finished: stalled,
-blocked, or out of time), ok.
+blocked, or out of time), infeasible (a sweep's trial whose drawn values the loader refuses: not run), ok.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import NamedTuple
 
-STATUSES = ("interrupted", "violated", "fault", "incomplete", "ok")  # in order of precedence
-EXIT_STATUS = {"ok": 0, "violated": 1, "incomplete": 1, "fault": 3, "interrupted": 130}
+STATUSES = ("interrupted", "violated", "fault", "incomplete", "infeasible", "ok")  # in order of precedence
+EXIT_STATUS = {"ok": 0, "violated": 1, "incomplete": 1, "infeasible": 1, "fault": 3, "interrupted": 130}
 
 
 class Verdict(NamedTuple):

@@ -4,5 +4,6 @@ conventions), and the measures of how an actual wrist follows one (`mmsim.paths.
 from mmsim.paths.base import Path
 from mmsim.paths.curves import Arc, FigureEight, Line, Sine
 from mmsim.paths.piecewise import Polyline, Spline
+from mmsim.paths.scaled import Scaled
 
-__all__ = ["Arc", "FigureEight", "Line", "Path", "Polyline", "Sine", "Spline"]
+__all__ = ["Arc", "FigureEight", "Line", "Path", "Polyline", "Scaled", "Sine", "Spline"]

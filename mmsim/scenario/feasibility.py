@@ -28,7 +28,7 @@ from mmsim.errors import ScenarioError
 from mmsim.model import kinematics as kin
 from mmsim.model import workspace as wsp
 from mmsim.model.spec import ARM_JOINTS, ArmGeometry, RobotLimits
-from mmsim.paths import Arc, Line, Path, Polyline, Spline
+from mmsim.paths import Arc, Line, Path, Polyline, Scaled, Spline
 from mmsim.scenario.types import Scenario
 
 REACH_SAMPLES = 501  # path samples at which the height and the coordination band are checked
@@ -86,6 +86,8 @@ def _workspace_inside_shell(sc: Scenario, geom: ArmGeometry, fail: _Fail) -> Non
 
 def height_keys(path: Path) -> list[tuple[str, float]]:
     """(TOML key under [path], height [m]) of the keys that set the path's height, to name in an error."""
+    if isinstance(path, Scaled):  # a sweep's path_scale keeps the heights
+        return height_keys(path.path)
     if isinstance(path, Line):
         return [("start", path.start[2]), ("end", path.end[2])]
     if isinstance(path, Arc):

@@ -20,6 +20,7 @@ from mmsim.errors import PathError, ScenarioError
 from mmsim.model.spec import ARM_BODIES, ARM_JOINTS
 from mmsim.paths import Arc, FigureEight, Line, Path, Polyline, Sine, Spline
 from mmsim.scenario import shipped
+from mmsim.scenario.parameters import read_ranges
 from mmsim.scenario.toml_table import REQUIRED, Table, numbers
 from mmsim.scenario.types import (ActuatorWeakness, BaseHold, Disturbance, Gains, Guard, Obstacle, OdometryNoise,
                                   Push, Rates, Scenario, Start, Sweep, Workspace)
@@ -181,9 +182,9 @@ def _obstacles(tables: list[Table]) -> tuple[Obstacle, ...]:
     return tuple(out)
 
 
-def _sweep(t: Table) -> Sweep:
+def _sweep(t: Table, rates: Rates) -> Sweep:
     t.allow(("base_offset_xy", "base_offset_yaw_deg", "disturbance_shift", "disturbance_duration_scale",
-             "disturbance_magnitude_scale"))
+             "disturbance_magnitude_scale", "ctrl_dt", "path_scale", "gains"))
     scales = {}
     for key in ("disturbance_duration_scale", "disturbance_magnitude_scale"):
         lo, hi = t.vec(key, 2, (1.0, 1.0), ge=0.0)
@@ -192,7 +193,22 @@ def _sweep(t: Table) -> Sweep:
         scales[key] = (lo, hi)
     return Sweep(base_offset_xy=t.num("base_offset_xy", 0.0, ge=0.0),
                  base_offset_yaw=math.radians(t.num("base_offset_yaw_deg", 0.0, ge=0.0)),
-                 disturbance_shift=t.num("disturbance_shift", 0.0, ge=0.0), **scales)
+                 disturbance_shift=t.num("disturbance_shift", 0.0, ge=0.0), **scales,
+                 parameters=read_ranges(t, rates.sim_dt))
+
+
+def check_values(scenario: Scenario) -> None:
+    """The loader's own checks of [rates], [gains], [guard] and the path's speed on a scenario's values, as if a
+    file had given them (a sweep's drawn trial): ScenarioError naming the field (`gains.k_A`, ...)."""
+    source = scenario.source or f"scenario {scenario.name!r}"
+
+    def table(prefix: str, values: object) -> Table:
+        return Table(source, prefix, {k: v for k, v in dataclasses.asdict(values).items() if v is not None}, None)
+
+    rates = _rates(table("rates", scenario.rates))
+    _guard(table("guard", scenario.guard), _gains(table("gains", scenario.gains), rates))
+    if scenario.path.min_horizontal_speed() <= MIN_HORIZONTAL_SPEED:
+        raise ScenarioError(source, "path", "the path's horizontal speed |(dx/ds, dy/ds)| vanishes somewhere")
 
 
 # --- entry points ---------------------------------------------------------------------------------
@@ -225,7 +241,7 @@ def parse_scenario(text: str, source: str) -> Scenario:
         completion_tolerance=top.num("completion_tolerance", d["completion_tolerance"], gt=0.0),
         on_path_tolerance=top.num("on_path_tolerance", d["on_path_tolerance"], gt=0.0),
         stall_timeout=top.num("stall_timeout", d["stall_timeout"], gt=0.0, le=MAX_DURATION_S),
-        sweep=_sweep(top.sub("sweep", None)))
+        sweep=_sweep(top.sub("sweep", None), rates))
 
 
 def read_scenario(path: str | os.PathLike) -> Scenario:

@@ -187,6 +187,8 @@ class Sweep:
     disturbance_shift [s]: every disturbance and obstacle window moved by U(-a, a) (kept at t >= 0).
     disturbance_duration_scale, disturbance_magnitude_scale: (lo, hi) factors on each window's length and
     on push forces, noise sigmas and biases, and the missing fraction of a weakness.
+    parameters: (name, lo, hi) of each controller or task parameter drawn, in the order of
+    `mmsim.scenario.parameters.SWEPT` (its units); every parameter not listed keeps the scenario's value.
     Every trial also draws its own seed for the odometry noise.
     """
 
@@ -195,6 +197,7 @@ class Sweep:
     disturbance_shift: float = 0.0
     disturbance_duration_scale: tuple[float, float] = (1.0, 1.0)
     disturbance_magnitude_scale: tuple[float, float] = (1.0, 1.0)
+    parameters: tuple[tuple[str, float, float], ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
