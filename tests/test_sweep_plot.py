@@ -1,11 +1,14 @@
-"""`mmsim sweep --plot`: the picture exists, shows the margins and rho_A of every trial, and marks a failing
-trial with its reason; bad input is exit 2 before any trial runs."""
+"""`mmsim sweep --plot`: the picture exists in the format its extension names, shows the margins and rho_A of
+every trial and the outcome against each drawn parameter, marks a failing trial with its reason, and stays
+readable when the trials cluster; bad input is exit 2 before any trial runs."""
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mmsim.cli import main
@@ -48,7 +51,7 @@ def test_failing_trials_are_marked_with_their_reason():
     assert fig.failing_marked == [7, 12]  # worst first: a violation, then a fault
     assert "#7 violated: the wrist left the workspace at t = 11.005 s" in text  # the reason, its first clause
     assert "#12 fault: ScenarioError: the start is infeasible" in text
-    assert "1 trials without a margin" in text
+    assert "(1 trial without one: not run)" in text
     assert "workspace bound" in text  # the margin axis reaches the bound when a trial crossed it
     hist, rho_hist, scatter = fig.axes[:3]
     # every trial with a margin is counted once in the histogram (ok and failing stacked)
@@ -70,20 +73,20 @@ def test_short_reason_keeps_the_first_clause():
 
 
 def test_sweep_plot_of_a_failing_sweep_from_the_command(tmp_path, capsys):
-    """Three short trials (3 s: the path is not finished, so every trial fails) drawn by the command."""
-    out, trials = tmp_path / "sweep.png", tmp_path / "trials.json"
-    status = main(["sweep", BASE_STUCK, "--trials", "3", "--workers", "1", "--duration", "3",
+    """Three short trials of base_stuck over k_A (3 s: the path is not finished, so every trial fails) drawn by
+    the command, as the PDF its extension names."""
+    scenario = tmp_path / "stuck_k_A.toml"
+    text = Path(BASE_STUCK).read_text()
+    scenario.write_text(text[:text.index("[sweep]")] + "[sweep.gains]\nk_A = [3.0, 5.0]\n")
+    out, trials = tmp_path / "sweep.pdf", tmp_path / "trials.json"
+    status = main(["sweep", str(scenario), "--trials", "3", "--workers", "1", "--duration", "3",
                    "--plot", str(out), "--out", str(trials)])
     assert status == 1
-    from PIL import Image
-
-    with Image.open(out) as im:
-        assert im.size == (1500, 620)
+    assert out.read_bytes().startswith(b"%PDF-") and out.stat().st_size > 10_000
     payload = json.loads(trials.read_text())
     fig = sweep_figure(payload)  # the picture is a function of what --out wrote
     assert sorted(fig.failing_marked) == [0, 1, 2] and "incomplete: the path was not finished" in _texts(fig)
-    plot_sweep(payload, str(tmp_path / "again.png"))
-    assert (tmp_path / "again.png").stat().st_size > 10_000
+    assert [ax.get_xlabel() for ax in fig.axes[3:]] == ["", "", "k_A [1/s]"]  # the outcome against k_A
 
 
 def test_bad_plot_output_exits_2_before_the_trials(tmp_path, capsys, monkeypatch):
@@ -93,6 +96,12 @@ def test_bad_plot_output_exits_2_before_the_trials(tmp_path, capsys, monkeypatch
     assert main(["sweep", BASE_STUCK, "--trials", "2", "--plot", str(tmp_path / "no" / "s.png")]) == 2
     err = capsys.readouterr().err
     assert "--plot" in err and "does not exist" in err and err.count("\n") == 1
+    for name in ("s.jpg", "s", "s.png.gz"):  # a format the extension does not name
+        assert main(["sweep", BASE_STUCK, "--trials", "2", "--plot", str(tmp_path / name)]) == 2
+        err = capsys.readouterr().err
+        assert f"--plot {tmp_path / name}: the extension names the format: .png, .pdf or .svg" in err
+        assert err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_missing_matplotlib_exits_2_before_the_trials(tmp_path, capsys, monkeypatch):
@@ -109,3 +118,200 @@ def test_missing_matplotlib_exits_2_before_the_trials(tmp_path, capsys, monkeypa
     err = capsys.readouterr().err
     assert f"--plot {tmp_path / 's.png'}: the sweep plot needs matplotlib" in err and err.count("\n") == 1
     assert list(tmp_path.iterdir()) == []
+
+
+# --- the outcome against each drawn parameter; a sweep whose trials cluster --------------------------
+
+
+def _clustered_payload():
+    """40 trials that agree to a fraction of a millimetre (a guarded sweep's worst cases), 6 failing of three
+    kinds, 2 not run, drawn over k_A, R_center and a path scale that barely varies."""
+    rng = np.random.default_rng(3)
+    rows = []
+    for i in range(40):
+        row = _row(i, margin=0.0712 + 0.0004 * rng.random(), rho=0.5900 + 0.0001 * rng.random())
+        row.update(parameters={"k_A": 2.0 + 4.0 * rng.random(), "R_center": 0.50 + 0.06 * rng.random(),
+                               "path_scale": 1.0 + 4e-5 * rng.random()},
+                   completed_at_s=40.0 + 2.0 * rng.random(), sim_time_s=41.0, max_path_error_m=0.01 * rng.random())
+        rows.append(row)
+    for i, status, reason in ((31, "violated", "the wrist left the workspace at t = 12.1 s: distance 0.4190 m"),
+                              (4, "incomplete", "the path was not finished by the end of the run (t = 70.0 s)"),
+                              (17, "incomplete", "the path was not finished by the end of the run (t = 70.0 s)"),
+                              (9, "fault", "simulation fault at t = 3.000 s: NaN in the command"),
+                              (22, "incomplete", "the wrist made no progress for 10.0 s"),
+                              (35, "incomplete", "the wrist made no progress for 10.0 s")):
+        rows[i]["verdict"] = {"status": status, "reason": reason, "at_s": 1.0}
+        rows[i].update(completed=False, completed_at_s=None, sim_time_s=70.0)
+    rows[31].update(min_margin_m=-0.0008, violations=12)
+    for i in (12, 27):
+        rows[i].update(verdict={"status": "infeasible", "at_s": None,
+                                "reason": "gains.k_A: k_A * rates.ctrl_dt must be < 1 (the loader refuses these "
+                                          "drawn values; the trial was not run)"},
+                       min_margin_m=None, max_rho_A_m=None, max_path_error_m=None, completed=False,
+                       completed_at_s=None, sim_time_s=0.0)
+    payload = _payload(rows)
+    payload["sweep"]["parameters"] = {"k_A": [2.0, 6.0], "R_center": [0.5, 0.56], "path_scale": [1.0, 1.00004]}
+    payload["aggregate"]["infeasible_trials"] = 2
+    return payload
+
+
+@pytest.fixture(scope="module")
+def clustered():
+    """The clustered sweep's figure, laid out (sweep_figure draws it once to place the ticks)."""
+    payload = _clustered_payload()
+    fig = sweep_figure(payload)
+    fig.draw_without_rendering()
+    return payload, fig
+
+
+def _boxes(artists):
+    renderer = None
+    for a in artists:
+        renderer = renderer or a.figure.canvas.get_renderer()
+        yield a.get_window_extent(renderer)
+
+
+def test_tick_labels_never_run_together(clustered):
+    """The labels of every axis, clustered values included (0.5900 to 0.5901 m, a scale of 1 + 4e-5)."""
+    _, fig = clustered
+    crowded = []
+    for k, ax in enumerate(fig.axes):
+        for name, axis in (("x", ax.xaxis), ("y", ax.yaxis)):
+            labels = [t for t in axis.get_majorticklabels() if t.get_visible() and t.get_text()]
+            boxes = list(_boxes(labels))
+            if any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:]):
+                crowded.append((k, name, [t.get_text() for t in labels]))
+    assert not crowded
+
+
+def test_adjacent_bins_are_separate_bars(clustered):
+    """Each bar is narrower than its bin, so neighbouring bins never merge into one wide bar."""
+    _, fig = clustered
+    for ax in fig.axes[:2]:
+        bars = sorted((p for p in ax.patches if p.get_height() > 0), key=lambda p: (p.get_x(), p.get_y()))
+        lefts = sorted({round(p.get_x(), 12) for p in bars})
+        assert len(lefts) >= 2  # the trials fill more than one bin
+        width = max(p.get_width() for p in bars)
+        gaps = [b - a - width for a, b in zip(lefts, lefts[1:])]
+        assert min(gaps) > 0.1 * width, ax.get_title()
+
+
+def test_the_failing_trials_read_worst_first_down_the_columns(clustered):
+    payload, fig = clustered
+    columns = sorted((t for t in fig.texts if t.get_text().startswith("#")), key=lambda t: t.get_position()[0])
+    assert len(columns) == 2
+    listed = [int(line.split()[0][1:]) for t in columns for line in t.get_text().splitlines()
+              if line.startswith("#")]
+    # worst first: the violation, the fault, the four incomplete by margin, the two not run (infeasible)
+    margins = {r["index"]: r["min_margin_m"] for r in payload["trials"]}
+    incomplete = sorted((4, 17, 22, 35), key=lambda i: (margins[i], i))
+    assert listed == [31, 9, *incomplete, 12, 27]
+    (left, right) = (t.get_text().splitlines() for t in columns)
+    assert len(left) - len(right) in (0, 1)  # the left column is the longer one
+    assert all(t.get_position()[1] == columns[0].get_position()[1] for t in columns)  # both start on one line
+
+
+def test_every_legend_entry_is_on_its_axes(clustered):
+    """A legend names only what is drawn inside its axes: no line off the axis, no empty group. Also on a sweep
+    without a failing trial whose margins come near the bound (12 to 100 mm: the bound is drawn at 0)."""
+    spread = [_row(i, margin=0.012 + 0.088 * i / 19, rho=0.1 + 0.01 * i) for i in range(20)]
+    for fig in (clustered[1], sweep_figure(_payload(spread))):
+        _legends_on_their_axes(fig)
+
+
+def _legends_on_their_axes(fig):
+    for ax in fig.axes:
+        legend = ax.get_legend()
+        if legend is None:
+            continue
+        x0, x1 = sorted(ax.get_xlim())
+        for line in ax.get_lines():
+            if line.get_label() in [t.get_text() for t in legend.get_texts()]:
+                assert all(x0 <= x <= x1 for x in line.get_xdata()), (ax.get_title(), line.get_label())
+        drawn = {c.get_label() for c in ax.collections if len(c.get_offsets())}
+        drawn |= {c[0].get_label() for c in ax.containers if any(p.get_height() > 0 for p in c)}  # a group's bars
+        drawn |= {ln.get_label() for ln in ax.get_lines()}
+        assert {t.get_text() for t in legend.get_texts()} <= drawn, ax.get_title()
+
+
+def test_the_text_band_is_as_tall_as_its_lines(clustered):
+    """No blank band: the reasons start under the lowest panel, and the caption under the reasons."""
+    _, fig = clustered
+    dpi = fig.dpi
+    header = next(t for t in fig.texts if t.get_text().startswith("failing trials"))
+    columns = [t for t in fig.texts if t.get_text().startswith("#")]
+    caption = next(t for t in fig.texts if "trials of base_stuck" in t.get_text())
+    renderer = fig.canvas.get_renderer()
+    panels_bottom = min(ax.get_tightbbox(renderer).y0 for ax in fig.axes)
+    reasons_bottom = min(b.y0 for b in _boxes(columns))
+    top, bottom = header.get_window_extent(renderer), caption.get_window_extent(renderer)
+    assert 0.0 <= panels_bottom - top.y1 < 0.3 * dpi
+    assert 0.0 <= reasons_bottom - bottom.y1 < 0.2 * dpi
+    assert 0.0 <= bottom.y0 < 0.2 * dpi  # and the caption ends the figure
+
+
+def test_outcome_against_each_drawn_parameter(clustered):
+    """A column of three panels per parameter that varies (k_A, R_center, path_scale); each point is a trial's
+    drawn value against its outcome, failing trials apart, the not run ones on the floor of the margin row."""
+    from mmsim.output.sweep_sensitivity import swept_columns
+
+    payload, fig = clustered
+    rows = payload["trials"]
+    assert [c.label for c in swept_columns(payload)] == ["k_A [1/s]", "R_center [m]", "path scale ×"]
+    panels = fig.axes[3:]
+    assert len(panels) == 3 * 3
+    ran_ok = [r for r in rows if r["verdict"]["status"] == "ok"]
+    failed = [r for r in rows if r["verdict"]["status"] not in ("ok", "infeasible")]
+    for j, name in enumerate(("k_A", "R_center", "path_scale")):
+        margin_ax, error_ax, time_ax = panels[j], panels[3 + j], panels[6 + j]
+        assert time_ax.get_xlabel().startswith(name.split("_")[0])
+
+        def points(ax, label):
+            found = [c.get_offsets() for c in ax.collections if c.get_label() == label]
+            return sorted(map(tuple, np.asarray(found[0]).tolist())) if found else []
+
+        def same(found, expected):
+            return np.asarray(found).shape == np.asarray(expected).shape and np.allclose(found, expected)
+
+        def margins(rs):
+            return sorted((r["parameters"][name], 1000 * r["min_margin_m"]) for r in rs)
+
+        assert same(points(margin_ax, "held"), margins(ran_ok)) and same(points(margin_ax, "failed"), margins(failed))
+        assert same(points(error_ax, "held"),
+                    sorted((r["parameters"][name], 1000 * r["max_path_error_m"]) for r in ran_ok))
+        assert same(points(time_ax, "held"), sorted((r["parameters"][name], r["completed_at_s"]) for r in ran_ok))
+        assert same(points(time_ax, "not completed (at its end)"),
+                    sorted((r["parameters"][name], r["sim_time_s"]) for r in failed))
+        floor = points(margin_ax, "not run (infeasible)")
+        assert same([x for x, _ in floor], sorted(rows[i]["parameters"][name] for i in (12, 27)))
+        assert margin_ax.get_lines()[0].get_ydata()[0] == 0.0  # the bound: one trial went below it
+    caption = next(t for t in fig.texts if "trials of base_stuck" in t.get_text()).get_text().replace("\n", " ")
+    assert "k_A in [2, 6] 1/s" in caption and "path scale (about its start) in [1, 1.00004]" in caption
+    assert "2 not run: infeasible" in fig._suptitle.get_text()
+    assert math.isclose(fig.get_size_inches()[0], 15.0)
+
+
+def test_crowded_tick_labels_are_thinned_until_none_overlap():
+    """An axis 1.5 in wide with sixteen long labels (the default locator on a cluster) gets fewer ticks."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import FixedLocator, MaxNLocator
+
+    from mmsim.output.sweep_plot import _untangle_ticks
+
+    fig = Figure(figsize=(2.5, 2.0), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.plot([0.590025, 0.590100], [0.0, 1.0])
+    ax.xaxis.set_major_locator(FixedLocator(np.linspace(0.590025, 0.590100, 16)))
+    ax.xaxis.get_major_formatter().set_useOffset(False)
+    fig.draw_without_rendering()
+    renderer = fig.canvas.get_renderer()
+
+    def overlapping():
+        boxes = [t.get_window_extent(renderer) for t in ax.xaxis.get_majorticklabels() if t.get_text()]
+        return sum(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+
+    assert overlapping()  # the case: labels run together
+    _untangle_ticks(fig, [ax], MaxNLocator)
+    assert not overlapping() and len([t for t in ax.xaxis.get_majorticklabels() if t.get_text()]) >= 2

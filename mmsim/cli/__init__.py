@@ -71,8 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="worker processes (default: the number of CPUs)")
     sweep.add_argument("--seed", type=nonneg_int, default=0, metavar="S", help="seed of the trial draws (default 0)")
     sweep.add_argument("--out", metavar="TRIALS.json", help="per-trial table as JSON (default: print only)")
-    sweep.add_argument("--plot", metavar="OUT.png", help="draw the distribution of the trials' minimum margin and "
-                       "worst rho_A, failing trials marked with their reason (needs matplotlib)")
+    sweep.add_argument("--plot", metavar="OUT.png|.pdf|.svg", help="draw the distribution of the trials' minimum "
+                       "margin and worst rho_A, and the outcome against each drawn parameter, failing trials marked "
+                       "with their reason; the extension names the format (needs matplotlib)")
     sweep.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
                        help="run the trials on a Ray cluster (extra `cluster`); a local Ray runtime without ADDRESS")
     controller_options(sweep)
