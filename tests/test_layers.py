@@ -16,7 +16,8 @@ LAYERS = {"errors": 0, "terminal": 0, "model": 1, "paths": 2, "scenario": 3, "co
 # Modules that must import without MuJoCo (checked with MuJoCo made unimportable).
 PURE = ("mmsim.model.spec", "mmsim.model.kinematics", "mmsim.model.workspace", "mmsim.paths",
         "mmsim.paths.tracking", "mmsim.scenario.types", "mmsim.scenario.toml_table", "mmsim.scenario.loader",
-        "mmsim.scenario.feasibility", "mmsim.control", "mmsim.control.coordinated", "mmsim.control.paper",
+        "mmsim.scenario.feasibility", "mmsim.scenario.parameters", "mmsim.scenario.trials", "mmsim.control",
+        "mmsim.control.coordinated", "mmsim.control.paper",
         "mmsim.control.guarded", "mmsim.control.guard", "mmsim.control.registry", "mmsim.control.resolved_rate",
         "mmsim.output.verdict")
 # The tests that need no simulator: they must pass with MuJoCo unimportable.

@@ -599,3 +599,7 @@ def test_cli_sweep_of_gains_writes_the_drawn_values_in_every_row(tmp_path, capsy
     printed = capsys.readouterr()
     assert f"{expected.count('infeasible')} infeasible (not run)" in printed.out
     assert "declares no [sweep] ranges" not in printed.err
+    header, *lines = printed.out.splitlines()[:5]  # the table: the drawn values before each trial's status
+    assert header.split()[-3:] == ["k_A", "mu_B", "status"]
+    assert [[float(x) for x in ln.split()[-3:-1]] for ln in lines] == \
+        [pytest.approx([d["k_A"], d["mu_B"]], rel=1e-3) for d in drawn]

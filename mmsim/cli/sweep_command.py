@@ -21,13 +21,26 @@ _COLUMNS = (("trial", 5), ("seed", 10), ("dx mm", 7), ("dy mm", 7), ("dyaw deg",
 HEADER = " ".join(f"{name:>{width}s}" for name, width in _COLUMNS) + "  status"
 
 
-def _line(row: dict) -> str:
+def _line(row: dict, drawn: Sequence[str] = ()) -> str:
     margin = "n/a" if row["min_margin_m"] is None else f"{1000 * row['min_margin_m']:.1f}"
     values = (f"{row['index']:d}", f"{row['seed']:d}", f"{1000 * row['base_dx_m']:+.1f}",
               f"{1000 * row['base_dy_m']:+.1f}", f"{row['base_dyaw_deg']:+.1f}", f"{row['violations']:d}",
               margin, f"{100 * row['progress_fraction']:.1f}", f"{row['sim_time_s']:.1f}")
     status = row["verdict"]["status"]
-    return " ".join(f"{v:>{w}s}" for v, (_, w) in zip(values, _COLUMNS)) + f"  {'ok' if status == 'ok' else status.upper()}"
+    parameters = row.get("parameters", {})
+    return (" ".join(f"{v:>{w}s}" for v, (_, w) in zip(values, _COLUMNS))
+            + "".join(f" {parameters[n]:>{_width(n)}.4g}" for n in drawn)
+            + f"  {'ok' if status == 'ok' else status.upper()}")
+
+
+def _width(name: str) -> int:
+    return max(8, len(name))
+
+
+def _header(drawn: Sequence[str]) -> str:
+    """HEADER with a column for each drawn controller or task parameter (in SWEPT's units) before the status."""
+    columns = "".join(f" {n:>{_width(n)}s}" for n in drawn)
+    return HEADER.replace("  status", columns + "  status")
 
 
 def _rank(row: dict) -> tuple:
@@ -37,10 +50,13 @@ def _rank(row: dict) -> tuple:
 
 
 def format_table(rows: Sequence[dict]) -> list[str]:
-    """Every trial, or, beyond TABLE_ALL of them, the WORST_SHOWN worst."""
+    """Every trial, or, beyond TABLE_ALL of them, the WORST_SHOWN worst; the drawn parameters' values after
+    the fixed columns."""
+    drawn = list(rows[0].get("parameters", {})) if rows else []
     if len(rows) <= TABLE_ALL:
-        return [HEADER] + [_line(r) for r in rows]
-    return [f"the {WORST_SHOWN} worst of {len(rows)} trials:", HEADER] + [_line(r) for r in sorted(rows, key=_rank)[:WORST_SHOWN]]
+        return [_header(drawn)] + [_line(r, drawn) for r in rows]
+    worst = sorted(rows, key=_rank)[:WORST_SHOWN]
+    return [f"the {WORST_SHOWN} worst of {len(rows)} trials:", _header(drawn)] + [_line(r, drawn) for r in worst]
 
 
 def sweep(args: argparse.Namespace) -> int:
