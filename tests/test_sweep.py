@@ -603,3 +603,26 @@ def test_cli_sweep_of_gains_writes_the_drawn_values_in_every_row(tmp_path, capsy
     assert header.split()[-3:] == ["k_A", "mu_B", "status"]
     assert [[float(x) for x in ln.split()[-3:-1]] for ln in lines] == \
         [pytest.approx([d["k_A"], d["mu_B"]], rel=1e-3) for d in drawn]
+
+
+def test_gamma_sets_the_paper_controllers_lag_and_with_it_the_margin():
+    """docs/paper.md section 8: on paper_figures the base lags its reference by the root of eq. (12)'s ODE at
+    steady state, gamma rho = S_BA c_B e^(-alpha_B rho) v_B0 with S_BA = 1 + e^(-mu_B) (the planner's) and
+    c_B = e^(alpha_B v_B0 / gamma), so a quarter of gamma is about four times the lag and much less margin.
+    Two trials of the sweep machinery, gamma = 1 and 4 (the ends of the shipped gains study), 12 s each."""
+    sc = load_scenario(ROOT / "scenarios" / "paper_figures.toml")
+    g = sc.gains
+    base = dataclasses.replace(draw_trials(sc, 1, SEED)[0], parameters=())
+    rows = run_trials(sc, [dataclasses.replace(base, index=k, parameters=(("gamma", gamma),))
+                           for k, gamma in enumerate((1.0, 4.0))], controller="paper", duration=12.0, workers=1)
+
+    def lag(gamma):  # the fixed point of rho = S_BA c_B e^(-alpha_B rho) v_B0 / gamma
+        rho = 0.0
+        for _ in range(100):
+            rho = (1 + math.exp(-g.mu_B)) * math.exp(g.alpha_B * g.v_B0 / gamma - g.alpha_B * rho) * g.v_B0 / gamma
+        return rho
+
+    slow, fast = rows
+    assert slow["max_rho_B_m"] == pytest.approx(lag(1.0), rel=0.05)  # 0.165 m
+    assert fast["max_rho_B_m"] == pytest.approx(lag(4.0), rel=0.10)  # 0.042 m (the transient adds a little)
+    assert slow["min_margin_m"] < fast["min_margin_m"] - 0.05 and slow["violations"] == fast["violations"] == 0
