@@ -203,6 +203,28 @@ def _reason_columns(failing: list[dict]) -> tuple[list[str], list[str]]:
     return lines[:half], lines[half:]
 
 
+def _text_band(fig, failing: list[dict], caption: str, panels_in: float) -> float:
+    """The reasons (a header, then two columns) and the caption below them, as tall as their lines: sets the
+    figure's height to panels_in [in] plus the band's and returns the band's height [in]."""
+    left, right = _reason_columns(failing)
+    texts = [fig.text(0.005, 0.0, "failing trials, worst first:" if failing else "no failing trial",
+                      fontsize=REASON_PT, color=FAIL_COLOUR if failing else "0.3", family="monospace", va="top")]
+    texts += [fig.text(x, 0.0, "\n".join(lines), fontsize=REASON_PT, color=FAIL_COLOUR, family="monospace", va="top")
+              for x, lines in ((0.005, left), (0.5, right)) if lines]
+    texts.append(fig.text(0.005, 0.0, "\n".join(textwrap.wrap(caption, 190)), fontsize=CAPTION_PT, va="top"))
+    renderer = fig.canvas.get_renderer()
+    heights = [t.get_window_extent(renderer).height / fig.dpi for t in texts]  # [in], whatever the figure's size
+    lines_in = heights[0] + (max(heights[1:-1]) if len(texts) > 2 else 0.0)
+    band_in = PAD_IN + lines_in + PAD_IN + heights[-1] + PAD_IN
+    height_in = panels_in + band_in
+    fig.set_size_inches(WIDTH_IN, height_in)
+    texts[0].set_y((band_in - PAD_IN) / height_in)
+    for t in texts[1:-1]:
+        t.set_y((band_in - PAD_IN - heights[0]) / height_in)
+    texts[-1].set_y((PAD_IN + heights[-1]) / height_in)
+    return band_in
+
+
 def _untangle_ticks(fig, axes, MaxNLocator) -> None:
     """Lay the figure out, and thin the tick labels of every axis whose labels overlap (values that cluster
     give long labels), until none do."""
@@ -236,28 +258,13 @@ def sweep_figure(payload: dict):
     per_block = max(1, math.ceil(len(columns) / max(1, math.ceil(len(columns) / SENSITIVITY_COLUMNS))))  # even
     blocks = [columns[k:k + per_block] for k in range(0, len(columns), per_block)]
     failing = worst_first(rows)
-    left, right = _reason_columns(failing)
     caption = ranges_caption(payload) + (" " + sens.MARKERS if columns else "")
 
     fig = Figure(figsize=(WIDTH_IN, TOP_IN), dpi=100)
     FigureCanvasAgg(fig)
-    texts = [fig.text(0.0, 0.0, "failing trials, worst first:" if failing else "no failing trial", fontsize=REASON_PT,
-                      color=FAIL_COLOUR if failing else "0.3", family="monospace", va="top")]
-    texts += [fig.text(x, 0.0, "\n".join(lines), fontsize=REASON_PT, color=FAIL_COLOUR, family="monospace", va="top")
-              for x, lines in ((0.005, left), (0.5, right)) if lines]
-    texts.append(fig.text(0.0, 0.0, "\n".join(textwrap.wrap(caption, 190)), fontsize=CAPTION_PT, va="top"))
-    renderer = fig.canvas.get_renderer()
-    heights = [t.get_window_extent(renderer).height / fig.dpi for t in texts]  # [in]
-    lines_in = heights[0] + (max(heights[1:-1]) if len(texts) > 2 else 0.0)
-    band_in = PAD_IN + lines_in + PAD_IN + heights[-1] + PAD_IN
-    height_in = TOP_IN + BLOCK_IN * len(blocks) + band_in
-    fig.set_size_inches(WIDTH_IN, height_in)
-    # The text band at the bottom, from its top down: the header, the two columns of reasons, the caption.
-    texts[0].set_position((0.005, (band_in - PAD_IN) / height_in))
-    for t in texts[1:-1]:
-        t.set_position((t.get_position()[0], (band_in - PAD_IN - heights[0]) / height_in))
-    texts[-1].set_position((0.005, (PAD_IN + heights[-1]) / height_in))
-    fig.set_layout_engine(ConstrainedLayoutEngine(rect=(0.0, band_in / height_in, 1.0, 1.0 - band_in / height_in)))
+    band_in = _text_band(fig, failing, caption, TOP_IN + BLOCK_IN * len(blocks))
+    bottom = band_in / fig.get_size_inches()[1]  # the panels are laid out above the text band
+    fig.set_layout_engine(ConstrainedLayoutEngine(rect=(0.0, bottom, 1.0, 1.0 - bottom)))
 
     agg = payload.get("aggregate", {})
     worst_rho = np.nanmax(rho) if np.isfinite(rho).any() else math.nan
