@@ -21,7 +21,7 @@ from mmsim.scenario.types import Scenario
 SWEPT_GAINS = {"gamma": "1/s", "k_B": "1/s", "k_A": "1/s", "alpha_A": "1/m", "alpha_B": "1/m", "mu_A": "1/m",
                "mu_B": "", "v_A0": "m/s", "v_B0": "m/s", "R_center": "m", "R_width": "m"}
 # Every parameter in the order a Trial lists them. A parameter's position names its random stream
-# (mmsim.sweep.draw_trials): append new ones at the end, never reorder.
+# (mmsim.scenario.trials.draw_trials): append new ones at the end, never reorder.
 SWEPT = {**SWEPT_GAINS, "ctrl_dt": "s", "path_scale": ""}
 STEPS_REL_TOL = 1e-9  # a range's end within this (relative) of a whole multiple of sim_dt counts as one
 
