@@ -29,7 +29,8 @@ SIMULATOR = ("mmsim.model.robot", "mmsim.model.meshes", "mmsim.control.ik_mink",
 SIMULATOR_LAYERS = ("output", "sim", "sweep", "compare", "parallel", "testing", "pytest_plugin", "cli")
 PURE = ("mmsim.model.spec", "mmsim.model.kinematics", "mmsim.model.workspace", "mmsim.paths",
         "mmsim.paths.tracking", "mmsim.scenario.types", "mmsim.scenario.toml_table", "mmsim.scenario.loader",
-        "mmsim.scenario.feasibility", "mmsim.control", "mmsim.control.coordinated", "mmsim.control.paper",
+        "mmsim.scenario.feasibility", "mmsim.scenario.parameters", "mmsim.scenario.trials", "mmsim.control",
+        "mmsim.control.coordinated", "mmsim.control.paper",
         "mmsim.control.guarded", "mmsim.control.guard", "mmsim.control.registry", "mmsim.control.resolved_rate",
         "mmsim.output.verdict")
 # The tests that need no simulator: they must pass with MuJoCo unimportable.

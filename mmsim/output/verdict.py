@@ -5,7 +5,8 @@ Precedence, first to last: interrupted (the run was cut short by Ctrl-C or SIGTE
 was simulated), violated (the workspace was left: the property CI asserts, reported even if the run went
 on to fail otherwise), fault (the run could not go on: the simulation diverged, or a command was not
 finite), controller_error (the controller raised, or returned something that is not a command), incomplete
-(the path was not finished: stalled, blocked, or out of time), ok.
+(the path was not finished: stalled, blocked, or out of time), infeasible (a sweep's trial whose drawn values
+the loader refuses: not run), ok.
 """
 
 from __future__ import annotations
@@ -15,9 +16,9 @@ from typing import NamedTuple
 
 from mmsim.errors import EXIT_FAILED, EXIT_FAULT, EXIT_INTERRUPTED, EXIT_OK
 
-STATUSES = ("interrupted", "violated", "fault", "controller_error", "incomplete", "ok")  # in order of precedence
-EXIT_STATUS = {"ok": EXIT_OK, "violated": EXIT_FAILED, "incomplete": EXIT_FAILED, "fault": EXIT_FAULT,
-               "controller_error": EXIT_FAULT, "interrupted": EXIT_INTERRUPTED}
+STATUSES = ("interrupted", "violated", "fault", "controller_error", "incomplete", "infeasible", "ok")  # precedence
+EXIT_STATUS = {"ok": EXIT_OK, "violated": EXIT_FAILED, "incomplete": EXIT_FAILED, "infeasible": EXIT_FAILED,
+               "fault": EXIT_FAULT, "controller_error": EXIT_FAULT, "interrupted": EXIT_INTERRUPTED}
 
 
 class Verdict(NamedTuple):
