@@ -51,6 +51,26 @@ FIELDS = [
     ("workspace", "shoulder_margin", 0.0, 0.1, False),
     ("start", "s_A", 0.0, 4.0, True),
 ]
+# Fields of the path and of the tables of arrays: (name, the file with the value as {v}, lowest, highest drawn,
+# a value beyond the field's own range).
+SHAPED = [
+    ("path.radius", '[path]\ntype = "arc"\ncenter = [0.55, 0.5]\nradius = {v}\nstart_angle_deg = -90\nsweep_deg = 30\nz = 0.95\n',
+     1e-6, 10.0, 2e5),
+    ("path.wavelength", '[path]\ntype = "sine"\nstart = [0.55, -0.15]\nheading_deg = 0\nlength = 2\namplitude = 0.05\n'
+                        'wavelength = {v}\nz = 0.95\n', 1e-6, 1e5, 2e5),
+    ("path.amplitude", '[path]\ntype = "sine"\nstart = [0.55, -0.15]\nheading_deg = 0\nlength = 2\namplitude = {v}\n'
+                       'wavelength = 1\nz = 0.95\n', 0.0, 1e5, 2e5),
+    ("path.laps", '[path]\ntype = "figure_eight"\ncenter = [0.6, -0.15]\nhalf_width = 1.0\nhalf_height = 0.5\n'
+                  'z = 0.95\nlaps = {v}\n', 1e-300, 100.0, 1000.0),
+    ("path.corner_radius", '[path]\ntype = "polyline"\ncorner_radius = {v}\nwaypoints = [[0.55, -0.15, 0.95], '
+                           '[2.55, -0.15, 0.95], [2.55, 1.85, 0.95]]\n', 1e-6, 1.9, 2e5),
+    ("workspace.P_min", PATH + "[workspace]\nP_min = {v}\n", 0.347, 0.83, 0.9),
+    ("disturbances[0].force", PATH + "[[disturbances]]\ntype = 'push'\nstart = 0.0\nend = 1.0\nbody = 'link6'\n"
+                                     "force = [0.0, 0.0, {v}]\n", 0.0, 1e4, 2e4),
+    ("disturbances[0].sigma_xy", PATH + "[[disturbances]]\ntype = 'odometry_noise'\nstart = 0.0\nend = 1.0\n"
+                                        "sigma_xy = {v}\n", 0.0, 1e3, 2e3),
+    ("sweep.base_offset_xy", PATH + "[sweep]\nbase_offset_xy = {v}\n", 0.0, 1e4, -1.0),
+]
 # Angles are directions: any finite number of degrees is accepted and means its direction.
 ANGLES = [("start", "base", "[0.0, 0.0, {v}]"), ("obstacle", "yaw_deg", "{v}"), ("noise", "bias", "[0.0, 0.0, {v}]")]
 
@@ -96,6 +116,24 @@ def _value(lo: float, hi: float, u: float) -> float:
 def test_a_value_across_the_accepted_range_runs_or_names_its_field(tmp_path, field, u):
     table, key, lo, hi, _ = field
     _run_or_refuse(tmp_path, _text(table, key, _value(lo, hi, u)))
+
+
+@settings(max_examples=18, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(field=st.sampled_from(SHAPED), u=st.one_of(st.sampled_from([0.0, 1.0]), st.floats(0.0, 1.0)))
+def test_a_shaped_value_across_its_accepted_range_runs_or_names_its_field(tmp_path, field, u):
+    _, form, lo, hi, _ = field
+    _run_or_refuse(tmp_path, form.format(v=repr(_value(lo, hi, u))))
+
+
+@pytest.mark.parametrize("field", SHAPED, ids=[f[0] for f in SHAPED])
+def test_a_shaped_value_beyond_its_range_is_refused_naming_it(tmp_path, field):
+    name, form, _, _, beyond = field
+    path = tmp_path / "out.toml"
+    path.write_text(form.format(v=repr(beyond)))
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    assert f": {name}" in str(err.value), str(err.value)
 
 
 @settings(max_examples=12, deadline=None, derandomize=True, database=None,

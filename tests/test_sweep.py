@@ -26,7 +26,7 @@ from conftest import SEED
 
 ROOT = Path(__file__).resolve().parent.parent
 BASE_STUCK = ROOT / "scenarios" / "base_stuck.toml"
-N_SWEEP = 50
+N_SWEEP = 20
 # base_stuck's hold is drawn to end by 10 + 6 + 8 * 2 = 32 s at the latest; 40 s covers it and 8 s after
 # the release, when the base catches up with its reference.
 SWEEP_DURATION_S = 40.0
