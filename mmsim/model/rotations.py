@@ -3,6 +3,9 @@
 Pure numpy (the layers up to control never import MuJoCo, whose mju_* helpers the simulation side uses).
 A rotation R maps a frame's coordinates to the world's; rotation vectors v = theta n [rad] (axis n, angle
 theta in [0, pi]) are its logarithm, R = exp([v]x) (Rodrigues).
+
+The control loop's forms work on tuples of floats (vectors (x, y, z), matrices as three rows): numpy's
+per-call overhead on 3-vectors (np.cross alone costs tens of microseconds) would dominate a control tick.
 """
 
 from __future__ import annotations
@@ -22,11 +25,61 @@ def skew(v) -> np.ndarray:
 
 def exp_so3(v) -> np.ndarray:
     """exp([v]x) for a rotation vector v [rad], (3, 3) (Rodrigues' formula)."""
-    theta = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    K = skew(v)
-    if theta < _SMALL_ANGLE:
-        return np.eye(3) + K
-    return np.eye(3) + (math.sin(theta) / theta) * K + ((1.0 - math.cos(theta)) / (theta * theta)) * (K @ K)
+    return np.array(exp_rows(v))
+
+
+def exp_rows(v) -> tuple:
+    """`exp_so3` as three row tuples: I + (sin t / t) K + ((1 - cos t) / t^2) K^2, K = [v]x, t = |v|."""
+    x, y, z = float(v[0]), float(v[1]), float(v[2])
+    t2 = x * x + y * y + z * z
+    if t2 < _SMALL_ANGLE * _SMALL_ANGLE:
+        a, b = 1.0, 0.0
+    else:
+        t = math.sqrt(t2)
+        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+    return ((1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y),
+            (b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x),
+            (b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)))
+
+
+# --- tuple arithmetic (the control loop's forms) ---------------------------------------------------
+
+
+def add(a, b) -> tuple:
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def sub(a, b) -> tuple:
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def scale(k: float, a) -> tuple:
+    return (k * a[0], k * a[1], k * a[2])
+
+
+def dot(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def cross(a, b) -> tuple:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def mat_vec(A, v) -> tuple:
+    """A v for A as three rows."""
+    return (dot(A[0], v), dot(A[1], v), dot(A[2], v))
+
+
+def mat_t_vec(A, v) -> tuple:
+    """A^T v for A as three rows."""
+    return (A[0][0] * v[0] + A[1][0] * v[1] + A[2][0] * v[2], A[0][1] * v[0] + A[1][1] * v[1] + A[2][1] * v[2],
+            A[0][2] * v[0] + A[1][2] * v[1] + A[2][2] * v[2])
+
+
+def mat_mul(A, B) -> tuple:
+    """A B for matrices as three rows."""
+    cols = tuple(zip(*B))
+    return tuple((dot(r, cols[0]), dot(r, cols[1]), dot(r, cols[2])) for r in A)
 
 
 def log_so3(R: np.ndarray) -> np.ndarray:

@@ -15,6 +15,9 @@ coordination terms (section 3.3) use the heading atan2(q_A', p_A'). Units of s:
 
 Invalid parameters raise `mmsim.errors.PathError`, which names the constructor parameter.
 
+`Path.third_derivative` (d3/ds3, in closed form too) is what an orientation that follows the path's tangent
+needs for the exact second derivative of the wrist's path (`mmsim.paths.tool`).
+
 `Path.eval_into` is the hot-loop entry point: it writes into a caller-owned (3, 3) array and
 allocates no numpy arrays. s outside [0, s_end] is clamped; the derivatives returned there are the
 ones at the end point (not zero), so the horizontal speed stays nonzero.
@@ -116,6 +119,12 @@ def write_arc_xy(out, cx, cy, radius, theta0, sign, u) -> None:
     out[2, 1] = -s / radius
 
 
+def arc_third_xy(radius, theta0, sign, u) -> tuple[float, float]:
+    """d3/du3 of `write_arc_xy`'s circle: (sign sin(theta) / r^2, -sign cos(theta) / r^2)."""
+    theta = theta0 + sign * u / radius
+    return sign * math.sin(theta) / (radius * radius), -sign * math.cos(theta) / (radius * radius)
+
+
 def write_z(out, z0, grade, bend, u) -> None:
     """Height z0 + grade u + bend u^2 / 2."""
     out[0, 2] = z0 + u * (grade + 0.5 * bend * u)
@@ -166,6 +175,10 @@ class Path(abc.ABC):
     def second_derivative(self, s: float) -> np.ndarray:
         """(p'', q'', h'') at s. (3,)"""
         return self.evaluate(s)[2]
+
+    def third_derivative(self, s: float) -> np.ndarray:
+        """(p''', q''', h''') at clamp(s, 0, s_end), closed form. (3,)"""
+        raise PathError("path", f"{type(self).__name__} has no third derivative")
 
     def _evaluate_samples(self, n: int) -> np.ndarray:
         if n < 2:

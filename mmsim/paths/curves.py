@@ -9,8 +9,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mmsim.errors import PathError
-from mmsim.paths.base import (Path, Point2, Point3, EPS_LENGTH, clamp, init_fields, point, positive, real,
-                              write_arc_xy, write_xy, write_z)
+from mmsim.paths.base import (Path, Point2, Point3, EPS_LENGTH, arc_third_xy, clamp, init_fields, point, positive,
+                              real, write_arc_xy, write_xy, write_z)
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,9 @@ class Line(Path):
         (x0, y0, z0), (x1, y1, z1), length = self.start, self.end, self._length
         write_xy(out, x0, y0, (x1 - x0) / length, (y1 - y0) / length, u, 0.0, 1.0, 0.0, 0.0, 0.0)
         write_z(out, z0, (z1 - z0) / length, 0.0, u)
+
+    def third_derivative(self, s: float) -> np.ndarray:
+        return np.zeros(3)
 
 
 @dataclass(frozen=True)
@@ -77,6 +80,11 @@ class Arc(Path):
         write_arc_xy(out, cx, cy, self.radius, self.start_angle_rad, sign, u)
         write_z(out, self.z_start, (self.z_end - self.z_start) / s_end, 0.0, u)
 
+    def third_derivative(self, s: float) -> np.ndarray:
+        sign = 1.0 if self.sweep_rad > 0.0 else -1.0
+        u = clamp(s, self.radius * abs(self.sweep_rad))
+        return np.array([*arc_third_xy(self.radius, self.start_angle_rad, sign, u), 0.0])
+
 
 @dataclass(frozen=True)
 class Sine(Path):
@@ -113,6 +121,11 @@ class Sine(Path):
         c, s_ = math.cos(self.heading_rad), math.sin(self.heading_rad)
         write_xy(out, x0, y0, c, s_, u, a * sn, 1.0, a * k * cs, 0.0, -a * k * k * sn)
         write_z(out, self.z, 0.0, 0.0, u)
+
+    def third_derivative(self, s: float) -> np.ndarray:
+        k = 2.0 * math.pi / self.wavelength
+        y3 = -self.amplitude * k**3 * math.cos(k * clamp(s, self.length))  # the offset's; the axis' is 0
+        return np.array([-math.sin(self.heading_rad) * y3, math.cos(self.heading_rad) * y3, 0.0])
 
 
 @dataclass(frozen=True)
@@ -153,3 +166,9 @@ class FigureEight(Path):
         x, y = a * st, 0.5 * b * s2t
         write_xy(out, cx, cy, c, s_, x, y, a * ct, b * c2t, -x, -4.0 * y)
         write_z(out, self.z, 0.0, 0.0, 0.0)
+
+    def third_derivative(self, s: float) -> np.ndarray:
+        t = self.start_angle_rad + clamp(s, 2.0 * math.pi * self.laps)
+        x3, y3 = -self.half_width * math.cos(t), -4.0 * self.half_height * math.cos(2.0 * t)
+        c, s_ = math.cos(self.heading_rad), math.sin(self.heading_rad)
+        return np.array([c * x3 - s_ * y3, s_ * x3 + c * y3, 0.0])

@@ -10,8 +10,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mmsim.errors import PathError
-from mmsim.paths.base import (EPS_LENGTH, EPS_TURN, Path, Point3, clamp, init_fields, points, positive,
-                              write_arc_xy, write_cubic, write_xy, write_z)
+from mmsim.paths.base import (EPS_LENGTH, EPS_TURN, Path, Point3, arc_third_xy, clamp, init_fields, points,
+                              positive, write_arc_xy, write_cubic, write_xy, write_z)
 
 
 def solve_tridiagonal(sub, diag, sup, rhs) -> np.ndarray:
@@ -72,6 +72,11 @@ class Spline(Path):
         write_cubic(out, 0, cx, t)
         write_cubic(out, 1, cy, t)
         write_cubic(out, 2, cz, t)
+
+    def third_derivative(self, s: float) -> np.ndarray:
+        u = clamp(s, self.knots[-1])
+        i = bisect.bisect_right(self.knots, u, 1, len(self._coefs)) - 1
+        return np.array([6.0 * axis[3] for axis in self._coefs[i]])
 
 
 def _polyline_pieces(pts: tuple[Point3, ...], r: float) -> tuple[tuple, tuple]:
@@ -162,3 +167,9 @@ class Polyline(Path):
         else:
             write_arc_xy(out, a, b, c, d, e, t)
         write_z(out, z0, grade, bend, t)
+
+    def third_derivative(self, s: float) -> np.ndarray:
+        u = clamp(s, self.joints[-1])
+        i = bisect.bisect_right(self.joints, u, 1, len(self._pieces)) - 1
+        kind, _, _, c, d, e, _, _, _ = self._pieces[i]
+        return np.zeros(3) if kind == 0 else np.array([*arc_third_xy(c, d, e, u - self.joints[i]), 0.0])
