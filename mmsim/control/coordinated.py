@@ -10,7 +10,8 @@ Every control tick, from the observation alone (base pose estimate, arm joint an
 4. `BaseLaw`: (v_B, omega_B) toward the base reference (Algorithm 3.1, eq. 8), limited to the base's speed
    and acceleration;
 5. the arm law r_A_dot = k_A (r_Ad - r_A) (eq. 9), the `TaskStage`s on it, the IK strategy (eq. 4), the
-   `JointStage`s on its joint rates; the wrist joints hold their initial angles;
+   `JointStage`s on its joint rates; the `WristLaw` for j4..j6 (`mmsim.control.wrist_law`): the joints hold
+   their initial angles, or with a tool task the tool frame follows its orientation (docs/orientation.md);
 6. the command, the telemetry, and the virtual vehicles advanced by one period (forward Euler).
 
 `PaperController`, `PrintedController` (`mmsim.control.paper`) and `GuardedController`
@@ -27,9 +28,8 @@ import numpy as np
 
 from mmsim.control import coordination as coord
 from mmsim.control.api import Command, Controller, ControllerSetup, Observation, Tick
+from mmsim.control.wrist_law import WRIST_HOLD_GAIN, WristLaw, wrist_law_for  # noqa: F401 (the hold's gain)
 from mmsim.model import kinematics as kin
-
-WRIST_HOLD_GAIN = 5.0  # proportional hold of the wrist joints j4..j6 on their initial angles [1/s]
 _MIN_SEPARATION_M = 1e-9  # below this the direction between the reference points is undefined (held)
 
 
@@ -150,7 +150,8 @@ class CoordinatedController(Controller):
 
     def __init__(self, setup: ControllerSetup, *, reference_law: ReferenceLaw, base_law: BaseLaw,
                  governor: ReferenceGovernor | None = None, task_stages: tuple[TaskStage, ...] = (),
-                 joint_stages: tuple[JointStage, ...] = (), errata: Errata = Errata()):
+                 joint_stages: tuple[JointStage, ...] = (), errata: Errata = Errata(),
+                 wrist_law: WristLaw | None = None):
         super().__init__(setup)
         self.reference_law, self.base_law, self.governor = reference_law, base_law, governor
         self.errata = errata
@@ -158,9 +159,13 @@ class CoordinatedController(Controller):
         sc = setup.scenario
         self.path, self.gains, self.dt, self.geometry = sc.path, sc.gains, setup.ctrl_dt, setup.geometry
         self.ik, self.limits = setup.ik, setup.limits
+        # The wrist's part (default: the scenario's tool task, else the hold) and, with a task, the IK's
+        # telemetry of the whole pose.
+        self.wrist_law = wrist_law if wrist_law is not None else wrist_law_for(setup)
+        ik_fields = setup.ik.telemetry_fields if sc.tool is None else setup.ik.pose_telemetry_fields
         parts = ((governor,) if governor is not None else ()) + self.task_stages + self.joint_stages
         self.telemetry_fields = (CORE_FIELDS + sum((p.telemetry_fields for p in parts), ())
-                                 + setup.ik.telemetry_fields)
+                                 + self.wrist_law.telemetry_fields + ik_fields)
         self._pe = np.zeros((3, 3))  # rows: r_Ad, r_Ad', r_Ad''
 
     def reset(self, observation: Observation) -> None:
@@ -172,7 +177,7 @@ class CoordinatedController(Controller):
         self.x_Bd, self.y_Bd = float(ref[0]), float(ref[1])
         self.theta_AB = float(theta_B)  # heading of the base path, eq. (13)
         self.v_B = self.omega_B = 0.0  # the previous tick's command, for the acceleration limits
-        self.wrist_hold = tuple(float(v) for v in observation.arm_q[3:6])
+        self.wrist_law.reset(observation)
         self.base_law.reset(float(theta_B))
 
     @property
@@ -226,20 +231,22 @@ class CoordinatedController(Controller):
         v_B, omega_B, theta_Bd, dtheta_B = self.base_law.command(c, x_Bd_dot, y_Bd_dot)
         v_B, omega_B, limited = self._limit_base(v_B, omega_B)
 
-        # 5. Arm law (eq. 9), task stages, IK (eq. 4), joint stages.
+        # 5. Arm law (eq. 9), task stages, IK (eq. 4; with a tool task the whole pose), joint stages, wrist law.
         r_dot = (g.k_A * (c.x_Ad - c.x_A), g.k_A * (c.y_Ad - c.y_A), g.k_A * (c.z_Ad - c.z_A))
         for stage in self.task_stages:
             r_dot, tm = stage.apply(c, r_dot, v_B, omega_B)
             extra += tm
-        sol = self.ik.solve(observation, r_dot, v_B, omega_B)
-        q_dot = sol.q_dot
+        omega_T = self.wrist_law.target(observation, (c.x_A, c.y_A, c.z_A), self.s_A, s_A_dot)
+        sol = (self.ik.solve(observation, r_dot, v_B, omega_B) if omega_T is None
+               else self.ik.solve_pose(observation, r_dot, omega_T, v_B, omega_B))
+        q_dot = sol.q_dot[:3]
         for stage in self.joint_stages:
             q_dot, tm = stage.apply(c, observation, q_dot, v_B, omega_B)
             extra += tm
         q = observation.arm_q
-        hold = self.wrist_hold
-        q_dot6 = (q_dot[0], q_dot[1], q_dot[2], WRIST_HOLD_GAIN * (hold[0] - q[3]),
-                  WRIST_HOLD_GAIN * (hold[1] - q[4]), WRIST_HOLD_GAIN * (hold[2] - q[5]))
+        q_wrist, tm = self.wrist_law.rates(observation, sol.q_dot, q_dot, omega_B)
+        extra += tm
+        q_dot6 = (q_dot[0], q_dot[1], q_dot[2], *q_wrist)
 
         # 6. Telemetry, then advance the virtual vehicles over one control period.
         rB, rA = coord.rho_r_rate_terms(g.v_B0, c.cos_base, s_B_dot, c.speed_A, c.cos_arm, s_A_dot)

@@ -11,6 +11,12 @@ A strategy is given to a controller when it is built (`ControllerSetup.ik`) and 
 - `MinkIK` (`--ik mink`, `mmsim.control.ik_mink`): mink's differential IK on MuJoCo, with the joint limits.
 - `ComparedIK` (`--ik both`): controls with the analytic answer, solves with mink too, and reports the
   difference (mink minus analytic) as telemetry `ik_diff_qd1..3`.
+
+With a tool task (docs/orientation.md) a controller calls `solve_pose` instead: all six rates, for the wrist
+centre's velocity and the tool's angular velocity. The analytic answer is eq. (4) for j1..j3 and the wrist's
+analytic inverse for j4..j6 (`mmsim.model.wrist.wrist_rates`), the wrist making up the tool's angular
+velocity less what the base's yaw and j1..j3 give it; mink solves a FrameTask on the tool site over the six
+joints; `ComparedIK` reports `ik_diff_qd1..6`.
 """
 
 from __future__ import annotations
@@ -22,8 +28,9 @@ from typing import NamedTuple
 import numpy as np
 
 from mmsim.control.api import Observation
-from mmsim.errors import SingularJacobianError
+from mmsim.errors import SingularJacobianError, UsageError
 from mmsim.model import kinematics as kin
+from mmsim.model import wrist
 from mmsim.model.spec import ArmGeometry
 
 # Damped least squares on the singularity itself [m] (J in m/rad): the joint rates stay below
@@ -44,12 +51,20 @@ class IKStrategy(abc.ABC):
 
     name: str = ""
     telemetry_fields: tuple[str, ...] = ()
+    pose_telemetry_fields: tuple[str, ...] = ()  # what solve_pose's telemetry holds (a tool task's runs)
 
     @abc.abstractmethod
     def solve(self, observation: Observation, r_A_dot: tuple[float, float, float], v_B: float,
               omega_B: float) -> IKSolution:
         """j1..j3 rates that give the wrist centre the world velocity r_A_dot [m/s] while the base moves at
         (v_B [m/s], omega_B [rad/s]), at the measured state of `observation`."""
+
+    def solve_pose(self, observation: Observation, r_A_dot: tuple[float, float, float],
+                   omega_T: tuple[float, float, float], v_B: float, omega_B: float) -> IKSolution:
+        """j1..j6 rates (IKSolution.q_dot has six) that give the wrist centre the world velocity r_A_dot [m/s]
+        and the tool the world angular velocity omega_T [rad/s] while the base moves at (v_B, omega_B)."""
+        raise UsageError(f"the IK strategy {self.name or type(self).__name__!r} does not solve the tool's "
+                         "orientation")
 
 
 class AnalyticIK(IKStrategy):
@@ -80,12 +95,20 @@ class AnalyticIK(IKStrategy):
         x = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(3), b)
         return float(x[0]), float(x[1]), float(x[2])
 
+    def solve_pose(self, observation, r_A_dot, omega_T, v_B, omega_B) -> IKSolution:
+        sol = self.solve(observation, r_A_dot, v_B, omega_B)
+        theta_B, q = observation.base_pose[2], observation.arm_q
+        arm = wrist.arm_angular_velocity(theta_B, q, sol.q_dot, omega_B)  # the base's and j1..j3's share
+        w, _ = wrist.wrist_rates(theta_B, q, (omega_T[0] - arm[0], omega_T[1] - arm[1], omega_T[2] - arm[2]))
+        return IKSolution((*sol.q_dot, *w), sol.singular)
+
 
 class ComparedIK(IKStrategy):
     """Controls with `primary` (analytic) and solves the same eq. (4) with `check` (mink) every tick."""
 
     name = "both"
     telemetry_fields = ("ik_diff_qd1", "ik_diff_qd2", "ik_diff_qd3")
+    pose_telemetry_fields = tuple(f"ik_diff_qd{i}" for i in range(1, 7))
 
     def __init__(self, primary: IKStrategy, check: IKStrategy):
         self.primary, self.check = primary, check
@@ -95,3 +118,8 @@ class ComparedIK(IKStrategy):
         b = self.check.solve(observation, r_A_dot, v_B, omega_B).q_dot
         qa = a.q_dot
         return IKSolution(qa, a.singular, (b[0] - qa[0], b[1] - qa[1], b[2] - qa[2]))
+
+    def solve_pose(self, observation, r_A_dot, omega_T, v_B, omega_B) -> IKSolution:
+        a = self.primary.solve_pose(observation, r_A_dot, omega_T, v_B, omega_B)
+        b = self.check.solve_pose(observation, r_A_dot, omega_T, v_B, omega_B).q_dot
+        return IKSolution(a.q_dot, a.singular, tuple(y - x for x, y in zip(a.q_dot, b)))

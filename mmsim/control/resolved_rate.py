@@ -11,7 +11,9 @@ q2_dot, q3_dot) that give the wrist that velocity are the weighted least-norm so
 with W = diag(1 / limit^2): each actuator's rate counts as a share of its limit, so neither the base nor
 the arm is preferred. Nothing keeps the wrist in the dextrous workspace, and no base path is planned: the
 base moves only as much as the least-norm split gives it. The base command is then limited to the base's
-speed and acceleration, and the arm's rates come from the IK strategy for that base command (eq. 4).
+speed and acceleration, and the arm's rates come from the IK strategy for that base command (eq. 4). The
+wrist joints follow the same wrist law as the paper's pipeline (`mmsim.control.wrist_law`): they hold their
+start angles, or with a tool task the tool frame follows its orientation.
 """
 
 from __future__ import annotations
@@ -23,10 +25,10 @@ import numpy as np
 from mmsim.control.api import Command, Controller, ControllerSetup, Observation, Tick
 from mmsim.control.coordinated import limit_base
 from mmsim.control.paper import PaperReferenceLaw
+from mmsim.control.wrist_law import wrist_law_for
 from mmsim.model import kinematics as kin
 
 DAMPING_M_S = 1e-3  # lambda of the damped least-norm solution [m/s per unit rate]: keeps it finite near a singularity
-WRIST_HOLD_GAIN = 5.0  # the wrist joints j4..j6 hold their initial angles [1/s]
 
 
 class ResolvedRateController(Controller):
@@ -42,11 +44,13 @@ class ResolvedRateController(Controller):
         self.speed_law = PaperReferenceLaw(sc.gains)  # eq. (9), here with S_AB = 1
         self.inv_weight = np.array([lim.v_max**2, lim.omega_max**2, *(v * v for v in lim.q_dot_max[:3])])  # W^-1
         self._pe = np.zeros((3, 3))
+        self.wrist_law = wrist_law_for(setup)  # j4..j6: the hold, or the tool task's orientation
+        self.telemetry_fields = type(self).telemetry_fields + self.wrist_law.telemetry_fields
 
     def reset(self, observation: Observation) -> None:
         self.s_A = self.setup.scenario.start.s_A
         self.v_B = self.omega_B = 0.0
-        self.wrist_hold = observation.arm_q[3:6]
+        self.wrist_law.reset(observation)
 
     def step(self, observation: Observation) -> Tick:
         g, lim, dt = self.gains, self.setup.limits, self.dt
@@ -66,12 +70,15 @@ class ResolvedRateController(Controller):
 
         v_B, omega_B, _ = limit_base(lim, dt, self.v_B, self.omega_B, float(u[0]), float(u[1]))
         self.v_B, self.omega_B = v_B, omega_B
-        sol = self.setup.ik.solve(observation, tuple(x_dot.tolist()), v_B, omega_B)
-        hold = self.wrist_hold
-        q_dot = (*sol.q_dot, *(WRIST_HOLD_GAIN * (hold[i] - q[3 + i]) for i in range(3)))
+        ik, x = self.setup.ik, tuple(x_dot.tolist())
+        omega_T = self.wrist_law.target(observation, tuple(r_A.tolist()), self.s_A, s_A_dot)
+        sol = ik.solve(observation, x, v_B, omega_B) if omega_T is None else ik.solve_pose(observation, x, omega_T,
+                                                                                            v_B, omega_B)
+        q_wrist, wrist_telemetry = self.wrist_law.rates(observation, sol.q_dot, sol.q_dot[:3], omega_B)
+        q_dot = (*sol.q_dot[:3], *q_wrist)
         self.s_A = min(self.path.s_end, self.s_A + s_A_dot * dt)
         telemetry = (self.s_A, s_A_dot, *r_Ad.tolist(), *r_A.tolist(), rho_A, v_B, omega_B, *q_dot,
-                     float(sol.singular))
+                     float(sol.singular)) + wrist_telemetry
         return Tick(Command(v_B, omega_B, q_dot), telemetry)
 
 

@@ -29,6 +29,8 @@ from mmsim.model import kinematics as kin
 from mmsim.model import workspace as wsp
 from mmsim.model.spec import ARM_JOINTS, ArmGeometry, RobotLimits
 from mmsim.paths import Arc, Line, Path, Polyline, Spline
+from mmsim.paths.tool import ToolPath
+from mmsim.scenario.tool_feasibility import check_tool
 from mmsim.scenario.types import Scenario
 
 REACH_SAMPLES = 501  # path samples at which the height and the coordination band are checked
@@ -57,6 +59,7 @@ def check_scenario(scenario: Scenario, geometry: ArmGeometry, limits: RobotLimit
     _speeds(scenario, limits, fail)
     _guard(scenario, geometry, limits, fail)
     _start(scenario, geometry, fail)
+    check_tool(scenario, geometry, fail)  # the tool's orientation: the wrist's limits along the path
 
 
 def _coordinates(sc: Scenario, fail: _Fail) -> None:
@@ -86,6 +89,8 @@ def _workspace_inside_shell(sc: Scenario, geom: ArmGeometry, fail: _Fail) -> Non
 
 def height_keys(path: Path) -> list[tuple[str, float]]:
     """(TOML key under [path], height [m]) of the keys that set the path's height, to name in an error."""
+    if isinstance(path, ToolPath):  # the wrist centre's path of a tool task: [path] sets the tool point's
+        return height_keys(path.tool)
     if isinstance(path, Line):
         return [("start", path.start[2]), ("end", path.end[2])]
     if isinstance(path, Arc):

@@ -21,6 +21,7 @@ from mmsim.model.spec import ARM_BODIES, ARM_JOINTS
 from mmsim.paths import Arc, FigureEight, Line, Path, Polyline, Sine, Spline
 from mmsim.scenario import shipped
 from mmsim.scenario.toml_table import REQUIRED, Table, numbers
+from mmsim.scenario.tool_table import parse_tool
 from mmsim.scenario.types import (ActuatorWeakness, BaseHold, Disturbance, Gains, Guard, Obstacle, OdometryNoise,
                                   Push, Rates, Scenario, Start, Sweep, Workspace)
 
@@ -199,7 +200,7 @@ def _sweep(t: Table) -> Sweep:
 
 _TOP_KEYS = ("name", "description", "duration", "seed", "completion_tolerance", "on_path_tolerance",
              "stall_timeout", "rates", "path", "start", "gains", "workspace", "guard", "disturbances",
-             "obstacles", "sweep")
+             "obstacles", "sweep", "tool")
 
 
 def parse_scenario(text: str, source: str) -> Scenario:
@@ -213,6 +214,9 @@ def parse_scenario(text: str, source: str) -> Scenario:
     rates = _rates(top.sub("rates", None))
     gains = _gains(top.sub("gains", None), rates)
     path = _path(top.sub("path", None, required=True))
+    # [tool]: the tool's whole pose; [path] is then the tool point's, and the wrist centre follows tool.path.
+    tool = parse_tool(top.sub("tool", None), path, rates) if "tool" in top.data else None
+    path = path if tool is None else tool.path
     return Scenario(
         name=top.text("name", FilePath(source).stem), source=source, path=path,
         duration=top.num("duration", d["duration"], gt=0.0, le=MAX_DURATION_S),
@@ -225,7 +229,7 @@ def parse_scenario(text: str, source: str) -> Scenario:
         completion_tolerance=top.num("completion_tolerance", d["completion_tolerance"], gt=0.0),
         on_path_tolerance=top.num("on_path_tolerance", d["on_path_tolerance"], gt=0.0),
         stall_timeout=top.num("stall_timeout", d["stall_timeout"], gt=0.0, le=MAX_DURATION_S),
-        sweep=_sweep(top.sub("sweep", None)))
+        sweep=_sweep(top.sub("sweep", None)), tool=tool)
 
 
 def read_scenario(path: str | os.PathLike) -> Scenario:

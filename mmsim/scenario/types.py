@@ -11,6 +11,7 @@ import math
 from typing import ClassVar
 
 from mmsim.paths import Path
+from mmsim.paths.tool import ToolPath
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,6 +198,24 @@ class Sweep:
     disturbance_magnitude_scale: tuple[float, float] = (1.0, 1.0)
 
 
+# The tool point in the tool frame (frame 6) [m]: the model's `gripper` site, 0.15 m along the tool axis
+# (tests/test_tool_task.py checks the model agrees). The default of [tool] offset.
+GRIPPER_OFFSET_M = (0.0, 0.0, 0.15)
+
+
+@dataclasses.dataclass(frozen=True)
+class ToolTask:
+    """The tool's whole pose along the path (docs/orientation.md): the tool point follows `path.tool` with the
+    orientation `path.orientation` and the tool offset `path.offset`; `path` itself, a ToolPath, is the wrist
+    centre's path r_w = r_t - R o, which is also the scenario's `path` (what the coordination follows).
+
+    k_O [1/s]: the orientation gain; the error angle decays as exp(-k_O t) where the wrist's rates allow.
+    """
+
+    path: ToolPath
+    k_O: float = 4.0
+
+
 @dataclasses.dataclass(frozen=True)
 class Scenario:
     name: str
@@ -216,6 +235,7 @@ class Scenario:
     on_path_tolerance: float = 0.10  # [m] the wrist counts as on the path this close to it (progress)
     stall_timeout: float = 10.0  # [s] no progress this long, with nothing holding the robot, ends the run
     sweep: Sweep = Sweep()
+    tool: ToolTask | None = None  # the tool's orientation along the path; None: the wrist joints hold
 
     def windows(self) -> tuple:
         """The disturbances and the timed obstacles: everything that acts in a window of time."""
