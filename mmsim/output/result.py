@@ -59,6 +59,11 @@ class Result:
     fault: str | None = None
     fault_time_s: float | None = None
     interrupted: bool = False
+    # With a tool task (docs/orientation.md), per control tick, from the simulated tool; None without one.
+    tool_rotation: np.ndarray | None = None  # (n, 3, 3) the actual tool frame (the gripper site's axes), world
+    tool_s: np.ndarray | None = None  # (n,) s*: the path parameter of the wrist path's point nearest the wrist
+    orientation_error_deg: np.ndarray | None = None  # (n,) the angle of R(s*)^T R_actual [deg]
+    tool_path_error: np.ndarray | None = None  # (n,) the actual tool point's distance to the tool path [m]
 
     # ---------------------------------------------------------------------------------------------
     @property
@@ -82,8 +87,9 @@ class Result:
 
     @property
     def ik_difference(self) -> np.ndarray | None:
-        """(n, 3) mink minus analytic joint rates j1..j3 [rad/s] (`--ik both`), else None."""
-        names = ("ik_diff_qd1", "ik_diff_qd2", "ik_diff_qd3")
+        """(n, 3) mink minus analytic joint rates j1..j3 [rad/s] (`--ik both`), (n, 6) for j1..j6 with a tool
+        task, else None."""
+        names = tuple(f"ik_diff_qd{i}" for i in range(1, 7 if "ik_diff_qd6" in self.telemetry else 4))
         if not all(n in self.telemetry for n in names):
             return None
         return np.column_stack([self.telemetry[n] for n in names])

@@ -44,6 +44,14 @@ def _figure4(r: Result) -> dict:
     }
 
 
+def _tool_tracking(r: Result) -> dict:
+    """The tool's errors, measured from the simulated tool frame: orientation [deg], tool point path [m]."""
+    a, e = r.orientation_error_deg.astype(np.float64), r.tool_path_error.astype(np.float64)
+    rms = lambda x: _num(np.sqrt(np.mean(x * x))) if x.size else None  # noqa: E731
+    return {"max_orientation_error_deg": _num(np.max(a)) if a.size else None, "rms_orientation_error_deg": rms(a),
+            "max_tool_path_error_m": _num(np.max(e)) if e.size else None, "rms_tool_path_error_m": rms(e)}
+
+
 def summary(r: Result) -> dict:
     err = r.path_error.astype(np.float64)
     out = {
@@ -87,6 +95,8 @@ def summary(r: Result) -> dict:
         "fault": None if r.fault is None else {"message": r.fault, "sim_time_s": r.fault_time_s},
         "interrupted": r.interrupted,
     }
+    if r.orientation_error_deg is not None:  # a tool task (docs/orientation.md): absent without one
+        out["tracking"].update(_tool_tracking(r))
     diff = r.ik_difference
     if diff is not None:
         diff = diff[np.all(np.isfinite(diff), axis=1)].astype(np.float64)

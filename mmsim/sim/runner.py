@@ -30,6 +30,7 @@ from mmsim.model import workspace as wsp
 from mmsim.model.robot import Robot, load_scene
 from mmsim.model.spec import JOINTS
 from mmsim.output.frames import Frame, Recorder, RunContext
+from mmsim.output.orientation import tool_errors
 from mmsim.output.result import Result
 from mmsim.paths.tracking import PathSamples, ProgressTracker, distance_to_path
 from mmsim.scenario.feasibility import check_scenario
@@ -124,7 +125,9 @@ class Runner:
         self.controller.reset(self._observe(d.time))
         self.telemetry_fields = tuple(self.controller.telemetry_fields)
         n_fields = len(self.telemetry_fields)
-        self._tick_f64 = GrowingRows(7)  # t, actual base pose (3), actual wrist (3)
+        # t, actual base pose (3), actual wrist (3); with a tool task the actual tool frame (9, row-major) too
+        self._tool_frame = sc.tool is not None
+        self._tick_f64 = GrowingRows(16 if self._tool_frame else 7)
         self._tick_f32 = GrowingRows(9 + n_fields, np.float32)  # actuator commands, telemetry
         self._steps = StepStats(sc.workspace.P_min, sc.workspace.P_max)
         self._clipped = [0] * 9
@@ -138,6 +141,7 @@ class Runner:
         self._yaw_adr = int(rb.qpos_adr[2])
         self._sensor = d.sensordata[rb.sensor_wrist_adr:rb.sensor_wrist_adr + 3]  # view, refreshed by mj_step
         self._site_w = d.site_xpos[rb.site_wrist]
+        self._site_R = d.site_xmat[rb.site_gripper]  # the tool frame (a view, refreshed by mj_step)
         self._warnings = d.warning.number  # a view of MuJoCo's warning counters
         self._mujoco_messages: list[str] = []
         self._ticks = 0
@@ -198,6 +202,8 @@ class Runner:
             block[k0 + k] = sensor  # sensors and sites hold the state this step started from
             if k == 0:  # so after the first step they describe the state at t
                 row[4:7] = site_w
+                if self._tool_frame:
+                    row[7:16] = self._site_R
                 if self._frames is not None:
                     self._log(t, out.telemetry)
         w = self._warnings
@@ -258,6 +264,12 @@ class Runner:
         first = None if steps.first_violation is None else steps.first_violation[0] * sim_dt
         end_time = (steps.steps - 1) * sim_dt
         fraction = 1.0 if ending.completed_at == ending.completed_at else self.tracker.fraction
+        tool = {}
+        if self._tool_frame:  # the tool task's errors, from the simulated tool frame (mmsim.output.orientation)
+            R_tool = ticks64[:, 7:16].reshape(-1, 3, 3)
+            errors = tool_errors(sc.tool.path, sc.start.s_A, wrist, R_tool, self.samples)
+            tool = dict(tool_rotation=R_tool, tool_s=errors.s, orientation_error_deg=errors.orientation_deg.astype(
+                np.float32), tool_path_error=errors.tool_path_m.astype(np.float32))
         self.result = Result(
             scenario=sc.name, controller=self.controller_name, ik=self.ik_name, seed=self.seed,
             sim_dt=sim_dt, ctrl_dt=sc.rates.ctrl_dt,
@@ -275,7 +287,7 @@ class Runner:
             verdict=verdict_of(ending, steps, sim_dt, end_time, fraction),
             fault=None if ending.fault is None else str(ending.fault),
             fault_time_s=None if ending.fault is None else ending.fault.sim_time_s,
-            interrupted=ending.interrupted_at is not None)
+            interrupted=ending.interrupted_at is not None, **tool)
         return self.result
 
 
