@@ -5,7 +5,8 @@ Left: Figure 3, the xy plane: the desired gripper path, the base path as the pla
 reference), the actual wrist and base paths, obstacles. Right: Figure 4's panels, the tracking errors
 rho_B and rho_A, the shoulder-wrist distance against [P_min, P_max], the projected distance against its
 bounds at the actual wrist height (and the reference separation rho_r against [R_min, R_max]); below them
-S_BA and S_AB, v_B and omega_B. Disturbance windows are shaded on the time axes and the path's completion
+S_BA and S_AB, v_B and omega_B; with a tool task, the tool's orientation error and its tool point's path
+error (measured from the simulated tool, docs/orientation.md). Disturbance windows are shaded on the time axes and the path's completion
 is a dotted line, both named in the legend; the time panels' legends stand beside them, off the curves.
 
 Drawn on a `Figure` with the Agg canvas: no pyplot, no global backend change, safe headless and in threads.
@@ -70,7 +71,9 @@ def figure(result: Result, scenario: Scenario, dpi: int = 100):
     Figure, FigureCanvasAgg, Rectangle, Affine2D = _matplotlib()
     fig = Figure(figsize=FIGSIZE_IN, dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
-    grid = fig.add_gridspec(5, 2, width_ratios=(1.1, 1.0), height_ratios=(1, 1, 1, 0.8, 0.8))
+    tool = result.orientation_error_deg is not None  # a tool task: one more panel
+    rows = 6 if tool else 5
+    grid = fig.add_gridspec(rows, 2, width_ratios=(1.1, 1.0), height_ratios=(1, 1, 1, 0.8, 0.8, 0.8)[:rows])
     t = result.t
     nan = np.full(t.size, np.nan)
     tm = {name: result.telemetry.get(name, nan) for name in
@@ -104,10 +107,10 @@ def figure(result: Result, scenario: Scenario, dpi: int = 100):
     ax.grid(alpha=0.3)
 
     # Figure 4 and the coordination panels, on a shared time axis [s].
-    axes = [fig.add_subplot(grid[i, 1]) for i in range(5)]
+    axes = [fig.add_subplot(grid[i, 1]) for i in range(rows)]
     for a in axes[1:]:
         a.sharex(axes[0])
-    a1, a2, a3, a4, a5 = axes
+    a1, a2, a3, a4, a5 = axes[:5]
     a1.plot(t, tm["rho_B"], label="rho_B")
     a1.plot(t, tm["rho_A"], label="rho_A")
     a1.set(ylabel="[m]", title="tracking errors")
@@ -128,7 +131,13 @@ def figure(result: Result, scenario: Scenario, dpi: int = 100):
     a4.set(title="coordination")
     a5.plot(t, tm["v_B"], label="v_B [m/s]")
     a5.plot(t, tm["omega_B"], label="omega_B [rad/s]")
-    a5.set(xlabel="t [s]", title="base commands")
+    a5.set(title="base commands")
+    if tool:
+        a6 = axes[5]
+        a6.plot(t, result.orientation_error_deg, color="tab:purple", label="orientation error [deg]")
+        a6.plot(t, 1000.0 * result.tool_path_error, color="tab:brown", label="tool point path error [mm]")
+        a6.set(title="the tool (simulated) against its task")
+    axes[-1].set(xlabel="t [s]")
     t_end = t[-1] if t.size else 0.0
     for a in axes:
         for d in scenario.windows():

@@ -30,6 +30,9 @@ PANELS = {
     "plots/jacobian": ("det_J",),
     "plots/guard": ("guard_active", "governor_active", "guard_radial_mps"),
     "plots/disturbances": WINDOW_KINDS,
+    # A tool task's (docs/orientation.md): the measured error, and the controller's own estimate of it.
+    "plots/orientation": ("orientation_error_deg", "e_O_deg"),
+    "plots/tool_path": ("tool_path_error_m",),
 }
 FIGURE4 = ("plots/tracking", "plots/shoulder_wrist", "plots/projected", "plots/separation")
 # Series the recorder computes from the workspace sensor and the scenario, whatever the controller writes.

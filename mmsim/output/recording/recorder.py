@@ -11,7 +11,7 @@ What is logged, on the timeline `sim_time` (duration, seconds of simulated time)
   from the start to the time cursor, so they draw the base path as it is planned and the actual paths), and
   the time series `plots/<panel>` laid out like the paper's Figure 4 (`blueprint.PANELS`, those the
   controller's telemetry has);
-- disturbance windows as `events/disturbances` text entries and 0/1 series.
+- disturbance windows as `events/disturbances` text entries and 0/1 series; a tool task's frames (`tool`).
 
 Frames are buffered and sent with `send_columns` (about 20x cheaper than `rr.log` per frame) every
 `SEND_PERIOD_S` of wall time or `batch_frames` frames, each batch waited for until written; `end()` sends the
@@ -40,6 +40,7 @@ from mmsim.output.recording.blueprint import TIMELINE, blueprint, panels_for, sc
 from mmsim.output.recording.columns import Columns
 from mmsim.output.recording.scene import PATH_SAMPLES, log_static_scene
 from mmsim.output.recording.shapes import entity_name, quat_wxyz_to_xyzw
+from mmsim.output.recording.tool import SERIES as TOOL_SERIES, ToolLayer
 from mmsim.output.recording.viewers import (DEFAULT_GRPC_PORT, Viewer, Watch, connect_viewer, serve_ports,
                                             spawn_viewer)
 from mmsim.scenario.types import WINDOW_KINDS
@@ -106,7 +107,8 @@ class RerunRecorder:
     # ------------------------------------------------------------------------------------------
     def begin(self, context: RunContext) -> None:
         sc, m = context.scenario, context.model
-        self._panels = panels_for(context.telemetry_fields)
+        self._tool = ToolLayer.of(context, self.batch_frames)  # a tool task's frames and errors, else None
+        self._panels = panels_for(context.telemetry_fields + (TOOL_SERIES if self._tool else ()))
         start = np.array([[*sc.start.base_pose[:2], 0.0]])
         layout = blueprint(self._panels, eye=scene_eye(np.vstack([sc.path.sample(PATH_SAMPLES), start])))
         for rec in self._streams:
@@ -114,7 +116,7 @@ class RerunRecorder:
             rec.send_recording_name(sc.name)
             rec.send_property("mmsim", rr.AnyValues(scenario=sc.name, source=sc.source, controller=context.controller,
                                                     ik=context.ik, seed=context.seed))
-        log_static_scene(self._tee, context, self._panels)
+        log_static_scene(self._tee, context, self._panels, self._tool)
         B, nb = self.batch_frames, m.nbody - 1
         self._body_paths = [f"world/robot/{entity_name(m, mujoco.mjtObj.mjOBJ_BODY, b, 'body')}"
                             for b in range(1, m.nbody)]
@@ -144,6 +146,8 @@ class RerunRecorder:
         self._telem[k] = f.telemetry
         self._wrist[k], self._base[k], self._rel[k] = f.wrist, f.base, f.wrist_from_shoulder
         self._dist[k] = f.windows
+        if self._tool:
+            self._tool.frame(k, f)
         if f.windows != self._active:
             self._log_events(int(self._t_ns[k]), f.windows)
         self._n = k + 1
@@ -220,6 +224,8 @@ class RerunRecorder:
         out["R"] = np.hypot(rel[:, 0], rel[:, 1])
         out["R_min(z)"], out["R_max(z)"] = wsp.projected_bounds(*self._P_bounds, rel[:, 2], self._r_singular)
         out.update(zip(WINDOW_KINDS, self._dist[:n].T))
+        if self._tool:
+            out.update(self._tool.series(n))
         return out
 
     def _send(self) -> None:
@@ -240,6 +246,8 @@ class RerunRecorder:
             start = np.vstack([self._trail_end.get(name, pts[0])[None], pts[:-1]])
             self._trail_end[name] = pts[-1].copy()
             rec.send_columns(f"world/trails/{name}", times, cols.strip_rows(np.stack([start, pts], axis=1)))
+        if self._tool:
+            self._tool.send(rec, times, cols, n)
         values = self._series(n)
         for entity, series in self._panels.items():
             rec.send_columns(entity, times, cols.scalar_rows(np.column_stack([values[s] for s in series])))

@@ -19,8 +19,9 @@ PATH_SAMPLES = 500  # points of the desired path's line strip
 BOUND_MIN_RGBA, BOUND_MAX_RGBA = (80, 80, 80, 160), (150, 150, 150, 160)
 
 
-def log_static_scene(rec, cx: RunContext, panels: dict[str, tuple[str, ...]]) -> None:
-    """Log, once and static, what does not move (see `recorder`'s docstring) to rec (a stream or a tee)."""
+def log_static_scene(rec, cx: RunContext, panels: dict[str, tuple[str, ...]], tool=None) -> None:
+    """Log, once and static, what does not move (see `recorder`'s docstring) to rec (a stream or a tee);
+    tool: a `tool.ToolLayer` whose static part goes too, or None."""
     m, sc = cx.model, cx.scenario
     B = mujoco.mjtObj
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -64,4 +65,6 @@ def log_static_scene(rec, cx: RunContext, panels: dict[str, tuple[str, ...]]) ->
                 static=True)
     for entity, series in panels.items():
         rec.log(entity, rr.SeriesLines(names=list(series), colors=series_colors(series)), static=True)
+    if tool is not None:
+        tool.static(rec)
 
