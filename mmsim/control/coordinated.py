@@ -236,7 +236,8 @@ class CoordinatedController(Controller):
         for stage in self.task_stages:
             r_dot, tm = stage.apply(c, r_dot, v_B, omega_B)
             extra += tm
-        omega_T = self.wrist_law.target(observation, (c.x_A, c.y_A, c.z_A), self.s_A, s_A_dot)
+        omega_T = self.wrist_law.target(observation, (c.x_A, c.y_A, c.z_A), self.s_A, s_A_dot,
+                                        (c.x_Ad, c.y_Ad, c.z_Ad), (c.dp_A, c.dq_A, c.dh_A))
         sol = (self.ik.solve(observation, r_dot, v_B, omega_B) if omega_T is None
                else self.ik.solve_pose(observation, r_dot, omega_T, v_B, omega_B))
         q_dot = sol.q_dot[:3]

@@ -3,8 +3,9 @@
 Every tick, from the observation alone (the joint angles, the base pose estimate):
 
 1. where the task is: the path parameter sigma of the point of the wrist's path nearest the measured wrist
-   centre (one Newton step on |r_w(sigma) - r_A|^2 from the gripper reference's s_A), so that the tool is
-   turned as the task asks where the tool is, not where its reference is (ahead by the arm's lag);
+   centre (one Gauss-Newton step on |r_w(sigma) - r_A|^2 from the gripper reference's s_A: the wrist lags
+   along the tangent, where the path's curvature does not enter), so that the tool is turned as the task
+   asks where the tool is, not where its reference is (ahead by the arm's lag);
 2. the desired frame R_d = R(sigma) and its angular velocity omega_d = w(sigma) s_A_dot (the reference's rate:
    in steady state the wrist moves along the path as fast as its reference);
 3. the error on SO(3): e = log(R_d R^T) (world; |e| is the angle between the two frames), R = R_w^6 from the
@@ -51,24 +52,19 @@ class OrientationLaw(WristLaw):
         self.q_dot_max = tuple(lim.q_dot_max[3:6])
         self.q_lo = tuple(v + WRIST_STOP_RAD for v in g.q_min[3:6])
         self.q_hi = tuple(v - WRIST_STOP_RAD for v in g.q_max[3:6])
-        self._rows = np.zeros((3, 3))
 
     def reset(self, observation: Observation) -> None:
         self._telemetry = (math.nan, math.nan)
 
-    def parameter(self, r_A, s: float) -> float:
-        """sigma: the path parameter of the wrist path's point nearest r_A [m], one Newton step from s."""
-        rows = self._rows
-        self.path.eval_into(s, rows)
-        r, d1, d2 = rows.tolist()
-        e = sub(r, r_A)
-        curvature = dot(d1, d1) + dot(e, d2)
-        step = dot(e, d1) / (curvature if curvature > 0.0 else dot(d1, d1))  # Gauss-Newton where f'' <= 0
+    def parameter(self, r_A, s: float, r_Ad, d_Ad) -> float:
+        """sigma: the path parameter of the wrist path's point nearest r_A [m], one Gauss-Newton step from s,
+        where the path is at r_Ad with derivative d_Ad."""
+        step = dot(sub(r_Ad, r_A), d_Ad) / dot(d_Ad, d_Ad)
         return min(self.path.s_end, max(0.0, s - step))
 
-    def target(self, observation, r_A, s, s_dot):
+    def target(self, observation, r_A, s, s_dot, r_Ad, d_Ad):
         theta_B, q = observation.base_pose[2], observation.arm_q
-        sigma = self.parameter(r_A, s)
+        sigma = self.parameter(r_A, s, r_Ad, d_Ad)
         _, R_d, w, _ = self.path.pose(sigma)
         R = wrist.tool_rotation(theta_B, q).tolist()
         e = log_so3(np.array(mat_mul(R_d, tuple(zip(*R)))))  # log(R_d R^T), world [rad]

@@ -71,7 +71,8 @@ class ResolvedRateController(Controller):
         v_B, omega_B, _ = limit_base(lim, dt, self.v_B, self.omega_B, float(u[0]), float(u[1]))
         self.v_B, self.omega_B = v_B, omega_B
         ik, x = self.setup.ik, tuple(x_dot.tolist())
-        omega_T = self.wrist_law.target(observation, tuple(r_A.tolist()), self.s_A, s_A_dot)
+        omega_T = self.wrist_law.target(observation, tuple(r_A.tolist()), self.s_A, s_A_dot, tuple(r_Ad.tolist()),
+                                        tuple(d_r.tolist()))
         sol = ik.solve(observation, x, v_B, omega_B) if omega_T is None else ik.solve_pose(observation, x, omega_T,
                                                                                             v_B, omega_B)
         q_wrist, wrist_telemetry = self.wrist_law.rates(observation, sol.q_dot, sol.q_dot[:3], omega_B)

@@ -34,10 +34,11 @@ class WristLaw(abc.ABC):
     def reset(self, observation: Observation) -> None:
         """The start of a run."""
 
-    def target(self, observation: Observation, r_A: tuple[float, float, float], s: float,
-               s_dot: float) -> tuple[float, float, float] | None:
+    def target(self, observation: Observation, r_A, s: float, s_dot: float, r_Ad,
+               d_Ad) -> tuple[float, float, float] | None:
         """The tool's desired world angular velocity [rad/s] this tick, or None (no orientation task), given
-        the measured wrist centre r_A [m] and the gripper reference's path parameter s and rate s_dot."""
+        the measured wrist centre r_A [m], the gripper reference's path parameter s, its rate s_dot, and the
+        wrist path's point r_Ad [m] and derivative d_Ad there (3-sequences)."""
         return None
 
     @abc.abstractmethod

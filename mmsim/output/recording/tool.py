@@ -68,13 +68,13 @@ class ToolLayer:
         R = np.empty(9)
         mujoco.mju_quat2Mat(R, q)
         R = R.reshape(3, 3)
-        s = self._wrist.update(f.wrist)
+        s = self._wrist.nearest(self.path, f.wrist)
         R_d = self.path.rotation(s)
         tool_point = f.wrist + R @ self.offset
         self._pos[k, 0], self._quat[k, 0] = tool_point, q
         self._pos[k, 1] = self.path.tool.position(s)
         mujoco.mju_mat2Quat(self._quat[k, 1], R_d.ravel())
-        nearest = self.path.tool.position(self._tool.update(tool_point))
+        nearest = self.path.tool.position(self._tool.nearest(self.path.tool, tool_point))
         self._values[k] = np.degrees(rotation_angle(R_d.T @ R)), np.linalg.norm(tool_point - nearest)
 
     def send(self, rec, times: list, columns, n: int) -> None:
