@@ -18,9 +18,11 @@ PURE = ("mmsim.model.spec", "mmsim.model.kinematics", "mmsim.model.workspace", "
         "mmsim.paths.tracking", "mmsim.scenario.types", "mmsim.scenario.toml_table", "mmsim.scenario.loader",
         "mmsim.scenario.feasibility", "mmsim.control", "mmsim.control.coordinated", "mmsim.control.paper",
         "mmsim.control.guarded", "mmsim.control.guard", "mmsim.control.registry", "mmsim.control.resolved_rate",
-        "mmsim.output.verdict")
+        "mmsim.output.verdict", "mmsim.model.wrist", "mmsim.model.rotations", "mmsim.paths.orientation",
+        "mmsim.paths.tool", "mmsim.scenario.tool_table", "mmsim.scenario.tool_feasibility",
+        "mmsim.control.wrist_law", "mmsim.control.orientation")
 # The tests that need no simulator: they must pass with MuJoCo unimportable.
-PURE_TESTS = ("tests/test_paths.py", "tests/test_coordination.py", "tests/test_controller.py")
+PURE_TESTS = ("tests/test_paths.py", "tests/test_coordination.py", "tests/test_controller.py", "tests/test_tool_paths.py")
 BLOCK_MUJOCO = "import sys; sys.modules['mujoco'] = None; "
 
 

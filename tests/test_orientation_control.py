@@ -18,7 +18,7 @@ from mmsim.control.ik import AnalyticIK, ComparedIK
 from mmsim.control.orientation import WRIST_LIMIT_MARGIN_RAD, WRIST_STOP_RAD, OrientationLaw
 from mmsim.model import kinematics as kin
 from mmsim.model import wrist
-from mmsim.model.rotations import exp_so3, rotation_angle
+from mmsim.model.rotations import exp_so3, log_so3, rotation_angle
 from mmsim.paths import Line
 from mmsim.paths.orientation import FixedOrientation, KeyframeOrientation
 from mmsim.paths.tool import ToolPath
@@ -70,8 +70,8 @@ def test_the_law_turns_the_tool_toward_the_task_at_k_O_times_the_error(arm, rng)
 def test_the_error_angle_decays_exactly_as_exp_minus_k_O_t_while_the_task_turns(arm):
     """Kinematically, with the wrist centre carried along its path and the six rates of the law and the
     analytic IK integrated: the angle between the tool and the task (turning at up to 0.5 rad/s) falls at the
-    rate k_O, so its logarithm is a line of slope -k_O; the feedforward is carried into the tool's frame
-    (a plain omega_d would bend it)."""
+    rate k_O, its logarithm a line of slope -k_O, and the error keeps its axis in the world, because the
+    feedforward is carried into the tool's frame (a plain omega_d would turn the axis with the task)."""
     R0 = wrist.tool_rotation(BASE0[2], Q0)
     turn = exp_so3((0.3, -0.9, 0.5))  # about 1.1 rad along the first 0.6 m
     key = KeyframeOrientation((0.0, 0.6), (R0, turn @ R0))
@@ -81,7 +81,7 @@ def test_the_error_angle_decays_exactly_as_exp_minus_k_O_t_while_the_task_turns(
     q = Q0.copy()
     q[3:] += (0.2, -0.25, 0.3)  # the wrist turned off the task; the wrist centre is where it was
     law.reset(observe(BASE0, q))
-    times, angles, s = [], [], 0.0
+    times, angles, axes, s = [], [], [], 0.0
     for k in range(int(0.9 / dt)):
         obs = observe(BASE0, q)
         rows = path.evaluate(s)
@@ -91,7 +91,9 @@ def test_the_error_angle_decays_exactly_as_exp_minus_k_O_t_while_the_task_turns(
         sol = ik.solve_pose(obs, tuple(r_dot), omega, 0.0, 0.0)
         w, _ = law.rates(obs, sol.q_dot, sol.q_dot[:3], 0.0)
         times.append(k * dt)
-        angles.append(rotation_angle(path.rotation(s).T @ wrist.tool_rotation(BASE0[2], q)))
+        e = log_so3(path.rotation(s) @ wrist.tool_rotation(BASE0[2], q).T)  # the error, world
+        angles.append(np.linalg.norm(e))
+        axes.append(e / np.linalg.norm(e))
         q = q + dt * np.array((*sol.q_dot[:3], *w))
         s += s_dot * dt
     t, a = np.array(times), np.array(angles)
@@ -100,6 +102,8 @@ def test_the_error_angle_decays_exactly_as_exp_minus_k_O_t_while_the_task_turns(
     slope = np.polyfit(t[fit], np.log(a[fit]), 1)[0]
     assert slope == pytest.approx(-k_O, rel=0.005)
     np.testing.assert_allclose(np.log(a[fit]), np.log(a[0]) - k_O * t[fit], atol=0.005)
+    turned = np.degrees(np.arccos(np.clip(np.array(axes)[fit] @ axes[0], -1.0, 1.0)))
+    assert np.max(turned) < 0.5  # the axis stays (a plain feedforward turns it by about 17 deg here)
 
 
 def test_the_wrist_makes_up_the_turn_the_guard_takes_from_j1_to_j3(arm, rng):

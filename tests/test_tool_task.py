@@ -130,7 +130,7 @@ def test_without_a_tool_table_the_run_is_todays(tmp_path):
         names = set(r.telemetry)
         assert not names & {"s_O", "e_O_deg", "wrist_singular", "wrist_limited", "ik_diff_qd4"}, controller
         assert r.tool_rotation is r.orientation_error_deg is r.tool_path_error is r.tool_s is None
-        assert not TOOL_KEYS & set(r.summary()["tracking"])
+        assert not TOOL_KEYS & set(r.summary()["tracking"]) and "wrist_singular_ticks" not in r.summary()["commands"]
         assert np.all(np.abs(r.ctrl[:, 6:9]) < 1e-3), controller  # j4..j6 held: only the hold's small corrections
         if ik == "both":
             assert r.ik_difference.shape == (r.t.size, 3)
@@ -146,6 +146,7 @@ def test_the_summary_reports_the_tool_errors_of_the_result(tmp_path):
     assert tr["rms_orientation_error_deg"] == pytest.approx(np.sqrt(np.mean(e * e)))
     assert tr["max_tool_path_error_m"] == pytest.approx(np.max(d))
     assert tr["rms_tool_path_error_m"] == pytest.approx(np.sqrt(np.mean(d * d)))
+    assert s["commands"]["wrist_singular_ticks"] == int(np.count_nonzero(r.telemetry["wrist_singular"])) == 0
     assert json.loads(json.dumps(s, allow_nan=False)) == json.loads(json.dumps(s))
     assert r.tool_rotation.shape == (r.t.size, 3, 3) and r.tool_s.shape == e.shape == d.shape == (r.t.size,)
 

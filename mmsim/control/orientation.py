@@ -13,7 +13,8 @@ Every tick, from the observation alone (the joint angles, the base pose estimate
 4. the law, omega_T = R R_d^T omega_d + k_O e: if the tool turns at omega_T, E = R_d R^T obeys
    E_dot = [omega_d - E omega_T] E = [-k_O e] E, so the error keeps its axis and its angle decays exactly as
    exp(-k_O t). (The feedforward is carried into the tool's frame; a plain omega_d would leave the term
-   (I - E) omega_d, which does not vanish with the error's angle alone.)
+   (I - E) omega_d, which to first order turns the error's axis with the task, and the decay is exact no
+   more.)
 5. the IK gives the six rates for (r_A_dot, omega_T) (`IKStrategy.solve_pose`: the wrist makes up omega_T less
    what the base's yaw and j1..j3 already turn the tool by); `rates` then takes off j4..j6's share of what
    the joint stages (the guard) changed in j1..j3, and keeps the wrist's limits: its speed limits by scaling

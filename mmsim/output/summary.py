@@ -97,6 +97,8 @@ def summary(r: Result) -> dict:
     }
     if r.orientation_error_deg is not None:  # a tool task (docs/orientation.md): absent without one
         out["tracking"].update(_tool_tracking(r))
+        wrist = r.telemetry.get("wrist_singular")
+        out["commands"]["wrist_singular_ticks"] = int(np.count_nonzero(wrist)) if wrist is not None else None
     diff = r.ik_difference
     if diff is not None:
         diff = diff[np.all(np.isfinite(diff), axis=1)].astype(np.float64)
