@@ -22,7 +22,8 @@ PURE = ("mmsim.model.spec", "mmsim.model.kinematics", "mmsim.model.workspace", "
         "mmsim.paths.tool", "mmsim.scenario.tool_table", "mmsim.scenario.tool_feasibility",
         "mmsim.control.wrist_law", "mmsim.control.orientation")
 # The tests that need no simulator: they must pass with MuJoCo unimportable.
-PURE_TESTS = ("tests/test_paths.py", "tests/test_coordination.py", "tests/test_controller.py", "tests/test_tool_paths.py")
+PURE_TESTS = ("tests/test_paths.py", "tests/test_coordination.py", "tests/test_controller.py",
+              "tests/test_tool_paths.py")
 BLOCK_MUJOCO = "import sys; sys.modules['mujoco'] = None; "
 
 

@@ -147,9 +147,10 @@ def test_bad_keyframes_name_the_keyframe(s, rotations, index, fragment):
 
 
 @pytest.mark.parametrize("kind", ["fixed", "tangent", "normal", "keyframes"])
-@pytest.mark.parametrize("tool", [Line((0.5, -0.2, 0.8), (3.0, 0.4, 0.9)), Arc((1.0, 0.5), 0.8, -1.5, 2.5, 0.8, 1.0),
-                                  Polyline([(0.5, -0.2, 0.8), (2.5, -0.2, 0.8), (2.5, 0.4, 0.8), (0.8, 0.4, 0.9)], 0.25),
-                                  Spline([(0.5, -0.2, 0.8), (1.5, 0.1, 1.0), (3.0, -0.3, 0.9)])],
+@pytest.mark.parametrize("tool", [
+    Line((0.5, -0.2, 0.8), (3.0, 0.4, 0.9)), Arc((1.0, 0.5), 0.8, -1.5, 2.5, 0.8, 1.0),
+    Polyline([(0.5, -0.2, 0.8), (2.5, -0.2, 0.8), (2.5, 0.4, 0.8), (0.8, 0.4, 0.9)], 0.25),
+    Spline([(0.5, -0.2, 0.8), (1.5, 0.1, 1.0), (3.0, -0.3, 0.9)])],
                          ids=["line", "helix", "u_turn", "spline"])
 def test_the_wrist_path_is_the_tool_path_minus_the_turned_offset_with_exact_derivatives(tool, kind):
     path = ToolPath(tool, _profiles(tool)[kind], OFFSET)

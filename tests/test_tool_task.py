@@ -184,7 +184,8 @@ def test_the_errors_are_measured_from_the_simulated_tool_at_the_point_of_the_pat
         lo, hi = dense[max(0, i - 40)], dense[min(dense.size - 1, i + 40)]
         for _ in range(60):  # the nearest point by ternary search on the path itself
             a, b = lo + (hi - lo) / 3, hi - (hi - lo) / 3
-            lo, hi = (lo, b) if np.linalg.norm(sc.path.position(a) - w) < np.linalg.norm(sc.path.position(b) - w) else (a, hi)
+            closer = np.linalg.norm(sc.path.position(a) - w) < np.linalg.norm(sc.path.position(b) - w)
+            lo, hi = (lo, b) if closer else (a, hi)
         expected = math.degrees(rotation_angle(sc.tool.path.rotation(lo).T @ R.reshape(3, 3)))
         assert r.orientation_error_deg[k] == pytest.approx(expected, abs=1e-4), t
         tip = w + R.reshape(3, 3) @ np.array(sc.tool.path.offset)

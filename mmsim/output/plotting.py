@@ -6,8 +6,9 @@ reference), the actual wrist and base paths, obstacles. Right: Figure 4's panels
 rho_B and rho_A, the shoulder-wrist distance against [P_min, P_max], the projected distance against its
 bounds at the actual wrist height (and the reference separation rho_r against [R_min, R_max]); below them
 S_BA and S_AB, v_B and omega_B; with a tool task, the tool's orientation error and its tool point's path
-error (measured from the simulated tool, docs/orientation.md). Disturbance windows are shaded on the time axes and the path's completion
-is a dotted line, both named in the legend; the time panels' legends stand beside them, off the curves.
+error (measured from the simulated tool, docs/orientation.md). Disturbance windows are shaded on the time
+axes and the path's completion is a dotted line, both named in the legend; the time panels' legends stand
+beside them, off the curves.
 
 Drawn on a `Figure` with the Agg canvas: no pyplot, no global backend change, safe headless and in threads.
 """

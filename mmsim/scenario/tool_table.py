@@ -63,15 +63,14 @@ def _normal(t: Table, tool_path: Path) -> NormalOrientation:
     if math.hypot(*normal) < 1e-9:
         t.fail("normal", "must not be the zero vector")
     orientation = NormalOrientation(normal, math.radians(t.num("roll_deg", 0.0)))
-    d = tool_path._evaluate_samples(CHECK_SAMPLES)[:, 1, :]
-    share = [orientation.in_plane_share(row) for row in d.tolist()]
+    s_all = [tool_path.s_end * i / (CHECK_SAMPLES - 1) for i in range(CHECK_SAMPLES)]
+    share = [orientation.in_plane_share(tool_path.first_derivative(s).tolist()) for s in s_all]
     worst = min(range(len(share)), key=share.__getitem__)
     if share[worst] < math.sin(math.radians(MIN_TANGENT_TO_NORMAL_DEG)):
         angle = math.degrees(math.asin(min(1.0, share[worst])))
-        s = tool_path.s_end * worst / (CHECK_SAMPLES - 1)
-        t.fail("normal", f"the path's tangent comes within {angle:.1f} deg of the normal at s = {s:.3g}; it must "
-                         f"stay at least {MIN_TANGENT_TO_NORMAL_DEG:g} deg from it (the tool's x axis is the "
-                         "tangent projected on the surface)")
+        t.fail("normal", f"the path's tangent comes within {angle:.1f} deg of the normal at s = {s_all[worst]:.3g}; "
+                         f"it must stay at least {MIN_TANGENT_TO_NORMAL_DEG:g} deg from it (the tool's x axis is "
+                         "the tangent projected on the surface)")
     return orientation
 
 
