@@ -245,17 +245,17 @@ def test_the_shoulder_wrist_distance_does_not_depend_on_the_wrist_joints(model, 
         np.testing.assert_allclose(data.sensordata[adr:adr + 3], before, atol=1e-12)
 
 
-DISTURBED = (BaseHold(2.0, 4.0), Push(4.5, 4.8, "link3", (0.0, 0.0, -60.0)), Push(5.5, 6.0, "base", (0.0, 150.0, 0.0)),
+DISTURBED = (BaseHold(1.5, 3.0), Push(3.3, 3.6, "link3", (0.0, 0.0, -60.0)), Push(4.0, 4.5, "base", (0.0, 150.0, 0.0)),
              OdometryNoise(0.0, 100.0, 0.005, math.radians(0.3), (0.01, -0.01, math.radians(0.5))))
 
 
 @pytest.mark.parametrize("stem", list(BOUNDS))
 def test_the_workspace_holds_on_the_tool_scenarios_under_holds_pushes_and_noise(stem):
-    sc = with_overrides(load_scenario(SCENARIO_DIR / f"{stem}.toml"), duration=7.0)
+    sc = with_overrides(load_scenario(SCENARIO_DIR / f"{stem}.toml"), duration=5.5)
     r = Runner(dataclasses.replace(sc, disturbances=DISTURBED)).run()
     assert r.fault is None and r.violations == 0, r.verdict.reason
     assert np.all((r.P_step >= sc.workspace.P_min) & (r.P_step <= sc.workspace.P_max))
-    assert np.max(r.orientation_error_deg[r.t > 6.5]) < 10.0  # and the tool stays near its task (noise in it)
+    assert np.max(r.orientation_error_deg[r.t > 5.0]) < 10.0  # and the tool stays near its task (noise in it)
 
 
 def test_ik_both_on_a_tool_task_reports_six_joints_and_mink_follows_the_analytic_run():

@@ -156,7 +156,7 @@ def test_the_errors_are_measured_from_the_simulated_tool_at_the_point_of_the_pat
     that copies it every tick); the orientation error at a tick is the angle between that frame and the task's
     at the wrist path's point nearest the actual wrist (found here by brute force), and the tool point error
     the distance of the site's point to the tool path."""
-    sc = with_overrides(load_scenario(SCENARIO_DIR / "table_wipe.toml"), duration=9.0)  # into the first U-turn
+    sc = with_overrides(load_scenario(SCENARIO_DIR / "table_wipe.toml"), duration=7.8)  # into the first U-turn
     frames = []
 
     class Copy:

@@ -78,8 +78,9 @@ def mat_t_vec(A, v) -> tuple:
 
 def mat_mul(A, B) -> tuple:
     """A B for matrices as three rows."""
-    cols = tuple(zip(*B))
-    return tuple((dot(r, cols[0]), dot(r, cols[1]), dot(r, cols[2])) for r in A)
+    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = B
+    return tuple((a0 * b00 + a1 * b10 + a2 * b20, a0 * b01 + a1 * b11 + a2 * b21, a0 * b02 + a1 * b12 + a2 * b22)
+                 for a0, a1, a2 in A)
 
 
 def log_so3(R: np.ndarray) -> np.ndarray:
