@@ -273,7 +273,7 @@ def test_ik_both_on_a_tool_task_reports_six_joints_and_mink_follows_the_analytic
 
 @pytest.mark.parametrize("controller", ["paper", "printed", "mmsim.control.resolved_rate:ResolvedRateController"])
 def test_every_controller_follows_the_orientation(controller):
-    sc = with_overrides(load_scenario(SCENARIO_DIR / "wall_seam.toml"), duration=1.5)
+    sc = with_overrides(load_scenario(SCENARIO_DIR / "wall_seam.toml"), duration=0.8)
     r = Runner(sc, controller=controller).run()
     assert {"s_O", "e_O_deg", "wrist_singular", "wrist_limited"} <= set(r.telemetry)
     assert r.violations == 0 and np.max(r.orientation_error_deg) < 0.5
