@@ -37,6 +37,12 @@ def human_summary(summary: dict, scenario_name: str) -> str:
         f"  tracking: max path error {mm(tr['max_path_error_m'])}, max rho_A {m(tr['max_rho_A_m'])}, "
         f"max rho_B {m(tr['max_rho_B_m'])}",
     ]
+    if "max_orientation_error_deg" in tr:  # a tool task: its errors, measured from the simulated tool
+        def deg(x):
+            return "n/a" if x is None else f"{x:.2f} deg"
+
+        lines.append(f"  tool: max orientation error {deg(tr['max_orientation_error_deg'])} (RMS "
+                     f"{deg(tr['rms_orientation_error_deg'])}), max tool path error {mm(tr['max_tool_path_error_m'])}")
     diff = summary.get("ik_difference")
     if diff is not None:
         def rate(x):

@@ -50,7 +50,7 @@ class Tick(NamedTuple):
 class IKSolution(NamedTuple):
     """One tick's answer of an IK strategy."""
 
-    q_dot: tuple[float, float, float]  # j1..j3 [rad/s]
+    q_dot: tuple[float, ...]  # j1..j3 [rad/s] (six, j1..j6, from solve_pose)
     singular: bool  # the Jacobian was (near) singular this tick
     telemetry: tuple[float, ...] = ()  # one value per name of the strategy's telemetry_fields
 
@@ -60,12 +60,22 @@ class IKStrategy(abc.ABC):
 
     name: str = ""
     telemetry_fields: tuple[str, ...] = ()
+    pose_telemetry_fields: tuple[str, ...] = ()  # what solve_pose's telemetry holds (a tool task's runs)
 
     @abc.abstractmethod
     def solve(self, observation: Observation, r_A_dot: tuple[float, float, float], v_B: float,
               omega_B: float) -> IKSolution:
         """j1..j3 rates that give the wrist centre the world velocity r_A_dot [m/s] while the base moves at
         (v_B [m/s], omega_B [rad/s]), at the measured state of `observation`."""
+
+    def solve_pose(self, observation: Observation, r_A_dot: tuple[float, float, float],
+                   omega_T: tuple[float, float, float], v_B: float, omega_B: float) -> IKSolution:
+        """j1..j6 rates (IKSolution.q_dot has six) that give the wrist centre the world velocity r_A_dot [m/s]
+        and the tool the world angular velocity omega_T [rad/s] while the base moves at (v_B, omega_B)."""
+        from mmsim.errors import UsageError
+
+        raise UsageError(f"the IK strategy {self.name or type(self).__name__!r} does not solve the tool's "
+                         "orientation")
 
 
 @dataclasses.dataclass(frozen=True)

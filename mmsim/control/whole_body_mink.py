@@ -44,6 +44,7 @@ import numpy as np
 from mmsim.control.api import Command, Controller, ControllerSetup, Observation, Tick
 from mmsim.control.guard import WorkspaceBounds
 from mmsim.control.paper import PaperReferenceLaw
+from mmsim.control.wrist_law import WRIST_HOLD_GAIN
 from mmsim.model import kinematics as kin
 from mmsim.model.robot import shipped_robot
 
@@ -53,7 +54,6 @@ REGULARIZATION = 0.01  # [m/s per share of a dof's speed limit]: keeps every dof
 FROZEN_DOF_COST = 1.0  # conditioning of the frozen wrist dofs (held at zero exactly by the equality)
 CONFIGURATION_LIMIT_GAIN = 0.95  # share of the remaining range a joint may cover in one tick
 MIN_PATH_SPEED = 1e-9  # |r_A'| floor in eq. (9) [m per path unit]
-WRIST_HOLD_GAIN = 5.0  # [1/s] the commanded hold of j4..j6 on their start angles
 ACTIVE_TOL = 1e-9  # a row within this of its bound [m, rad] counts as active
 QP_SOLVER = "daqp"
 QP_DAMPING = 1e-12  # mink's global Levenberg-Marquardt damping [unitless]: conditioning only

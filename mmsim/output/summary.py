@@ -45,6 +45,14 @@ def _figure4(r) -> dict:
     }
 
 
+def _tool_tracking(r) -> dict:
+    """The tool's errors, measured from the simulated tool frame: orientation [deg], tool point path [m]."""
+    a, e = r.orientation_error_deg.astype(np.float64), r.tool_path_error.astype(np.float64)
+    rms = lambda x: _num(np.sqrt(np.mean(x * x))) if x.size else None  # noqa: E731
+    return {"max_orientation_error_deg": _num(np.max(a)) if a.size else None, "rms_orientation_error_deg": rms(a),
+            "max_tool_path_error_m": _num(np.max(e)) if e.size else None, "rms_tool_path_error_m": rms(e)}
+
+
 def summary(r) -> dict:
     """The summary of the Result r."""
     err = r.path_error.astype(np.float64)
@@ -90,6 +98,10 @@ def summary(r) -> dict:
         "controller_error": r.controller_failure,
         "interrupted": r.interrupted,
     }
+    if r.orientation_error_deg is not None:  # a tool task (docs/orientation.md): absent without one
+        out["tracking"].update(_tool_tracking(r))
+        wrist = r.telemetry.get("wrist_singular")
+        out["commands"]["wrist_singular_ticks"] = int(np.count_nonzero(wrist)) if wrist is not None else None
     diff = r.ik_difference
     if diff is not None:
         diff = diff[np.all(np.isfinite(diff), axis=1)].astype(np.float64)

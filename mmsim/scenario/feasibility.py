@@ -32,7 +32,9 @@ from mmsim.model import kinematics as kin
 from mmsim.model import workspace as wsp
 from mmsim.model.spec import ARM_JOINTS, JOINT_STOP_RAD, ArmGeometry, RobotLimits
 from mmsim.paths import Arc, Line, Path, Polyline, Scaled, Spline
+from mmsim.paths.tool import ToolPath
 from mmsim.paths.transformed import Transformed
+from mmsim.scenario.tool_feasibility import check_tool
 from mmsim.scenario.types import Push, Scenario
 
 REACH_SAMPLES = 501  # path samples at which the height and the coordination band are checked
@@ -63,6 +65,7 @@ def check_scenario(scenario: Scenario, geometry: ArmGeometry, limits: RobotLimit
     _speeds(scenario, limits, fail)
     _guard(scenario, geometry, limits, fail)
     _start(scenario, geometry, fail)
+    check_tool(scenario, geometry, fail)  # the tool's orientation: the wrist's limits along the path
 
 
 # Scenarios checked against a robot, by id (a weak reference: a scenario that is gone is forgotten).
@@ -117,6 +120,8 @@ def height_keys(path: Path) -> list[tuple[str, float]]:
     """(TOML key under [path], height [m]) of the keys that set the path's height, to name in an error."""
     if isinstance(path, Scaled):  # a sweep's path_scale keeps the heights
         return height_keys(path.path)
+    if isinstance(path, ToolPath):  # the wrist centre's path of a tool task: [path] sets the tool point's
+        return height_keys(path.tool)
     if isinstance(path, Line):
         return [("start", path.start[2]), ("end", path.end[2])]
     if isinstance(path, Arc):

@@ -23,6 +23,7 @@ from mmsim.scenario import shipped
 from mmsim.scenario.check_table import parse_check
 from mmsim.scenario.parameters import read_ranges
 from mmsim.scenario.toml_table import REQUIRED, Table, numbers
+from mmsim.scenario.tool_table import parse_tool
 from mmsim.scenario.types import (ActuatorWeakness, BaseHold, Disturbance, Gains, Guard, Obstacle, OdometryNoise,
                                   Printed, Push, Rates, Scenario, Start, Sweep, Workspace)
 
@@ -262,7 +263,7 @@ def check_values(scenario: Scenario) -> None:
 
 _TOP_KEYS = ("name", "description", "duration", "seed", "completion_tolerance", "on_path_tolerance",
              "stall_timeout", "rates", "path", "start", "gains", "workspace", "guard", "printed", "disturbances",
-             "obstacles", "sweep", "check")
+             "obstacles", "sweep", "check", "tool")
 
 
 def parse_scenario(text: str, source: str) -> Scenario:
@@ -276,6 +277,9 @@ def parse_scenario(text: str, source: str) -> Scenario:
     rates = _rates(top.sub("rates", None))
     gains = _gains(top.sub("gains", None), rates)
     path = _path(top.sub("path", None, required=True))
+    # [tool]: the tool's whole pose; [path] is then the tool point's, and the wrist centre follows tool.path.
+    tool = parse_tool(top.sub("tool", None), path, rates) if "tool" in top.data else None
+    path = path if tool is None else tool.path
     duration = top.num("duration", d["duration"], gt=0.0, le=MAX_DURATION_S)
     return Scenario(
         name=top.text("name", FilePath(source).stem), source=source, path=path, duration=duration,
@@ -288,7 +292,7 @@ def parse_scenario(text: str, source: str) -> Scenario:
         completion_tolerance=top.num("completion_tolerance", d["completion_tolerance"], gt=0.0),
         on_path_tolerance=top.num("on_path_tolerance", d["on_path_tolerance"], gt=0.0),
         stall_timeout=top.num("stall_timeout", d["stall_timeout"], gt=0.0, le=MAX_DURATION_S),
-        sweep=_sweep(top.sub("sweep", None), rates),
+        sweep=_sweep(top.sub("sweep", None), rates), tool=tool,
         check=parse_check(top.sub("check", None), duration, MAX_DURATION_S))
 
 
