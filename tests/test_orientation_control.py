@@ -226,9 +226,9 @@ def test_the_shipped_tool_scenarios_track_the_orientation_within_their_bounds(st
 
 def test_the_keyframes_turn_j6_through_more_than_half_a_turn_inside_its_range():
     sc, runner, r = _run("roll_keyframes")
-    q6_start, q6_end = sc.start.arm_q[5], runner.robot.arm_q(runner.data)[5]
+    q6_start, q6_end = sc.start.arm_q[5], runner.parts.robot.arm_q(runner.parts.data)[5]
     assert math.degrees(q6_start - q6_end) > 200.0
-    assert runner.robot.geometry.q_min[5] < q6_end < runner.robot.geometry.q_max[5]
+    assert runner.parts.robot.geometry.q_min[5] < q6_end < runner.parts.robot.geometry.q_max[5]
     final = sc.tool.path.orientation.rotations[-1]
     assert math.degrees(rotation_angle(final.T @ r.tool_rotation[-1])) < 0.5  # the last keyframe's orientation
 
