@@ -32,6 +32,17 @@ DECIMATE = 20  # rows kept of the arrays compared within a tolerance
 TOLERANCE = {"P_step": 1e-6, "horizontal_step": 1e-6, "wrist": 1e-6, "base_pose": 1e-6, "ctrl": 1e-4,
              "path_error": 1e-6, "telemetry": 1e-4}
 WALL_KEYS = {"wall_time_s", "real_time_factor"}
+# The packages whose versions the numbers depend on; a controller that solves a QP every tick with daqp's
+# active-set method (the whole-body baseline) gives other numbers with another daqp (0.8 and 0.11 differ by
+# 0.3 mm of path error), which the pairs of every other controller do not.
+PACKAGES = ("mujoco", "numpy", "daqp", "mink")
+SOLVER_DEPENDENT = ("whole_body_mink",)
+
+
+def environment() -> dict[str, str]:
+    from importlib.metadata import version
+
+    return {name: version(name) for name in PACKAGES}
 
 
 def scenario_names() -> list[str]:
@@ -59,12 +70,20 @@ def _numbers(summary: dict, prefix: str = "") -> dict[str, object]:
     return flat
 
 
-def fingerprint(result) -> dict:
+def _rounded(a: np.ndarray) -> list:
+    """The array's rows as lists of floats to 9 significant digits (a float32's precision, a small file)."""
+    return np.vectorize(lambda x: float(f"{x:.9g}"), otypes=[float])(a).tolist() if a.size else a.tolist()
+
+
+def fingerprint(result, decimated: bool = True) -> dict:
+    """The run's verdict, summary numbers, array digests and shapes, and (decimated) its arrays thinned out."""
     arrays = _arrays(result)
-    return {"verdict": list(result.verdict), "summary": _numbers(result.summary()),
-            "sha256": {k: hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest() for k, a in arrays.items()},
-            "shape": {k: list(a.shape) for k, a in arrays.items()},
-            "decimated": {k: a[::DECIMATE].tolist() for k, a in arrays.items()}}
+    out = {"verdict": list(result.verdict), "summary": _numbers(result.summary()),
+           "sha256": {k: hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest() for k, a in arrays.items()},
+           "shape": {k: list(a.shape) for k, a in arrays.items()}}
+    if decimated:
+        out["decimated"] = {k: _rounded(a[::DECIMATE]) for k, a in arrays.items()}
+    return out
 
 
 def run(scenario: str, controller: str, duration: float | None):
@@ -93,6 +112,9 @@ def differences(want: dict, got: dict) -> list[str]:
         if got["shape"].get(key) != want["shape"][key]:
             out.append(f"{key}: shape {got['shape'].get(key)} instead of {want['shape'][key]}")
             continue
+        if "decimated" not in want:  # a full run's: digests only, and its summary's numbers above
+            out.append(f"{key}: not bit for bit the same (its summary's numbers are compared above)")
+            continue
         a, b = np.asarray(want["decimated"][key], float), np.asarray(got["decimated"][key], float)
         worst = float(np.nanmax(np.abs(a - b))) if a.size else 0.0
         if not worst <= TOLERANCE.get(key, 0.0):
@@ -109,14 +131,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--write", action="store_true", help="store the short runs' and the full runs' fingerprints")
     ap.add_argument("--check", action="store_true", help="every pair at full length against the stored values")
+    ap.add_argument("--tolerant", action="store_true", help="with --check: pass a full run whose bits differ but "
+                    "whose verdict and summary's numbers agree")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT))
     pairs = [(s, c) for s in scenario_names() for c in CONTROLLERS]
     if args.write:
-        data = {"short_s": SHORT_S, "short": {}, "full": {}}
+        data = {"short_s": SHORT_S, "environment": environment(), "short": {}, "full": {}}
         for s, c in pairs:
             data["short"][f"{s}/{c}"] = fingerprint(run(s, c, SHORT_S))
-            data["full"][f"{s}/{c}"] = fingerprint(run(s, c, None))
+            data["full"][f"{s}/{c}"] = fingerprint(run(s, c, None), decimated=False)  # digests and numbers
             print(f"stored {s}/{c}", flush=True)
         DATA.parent.mkdir(exist_ok=True)
         with gzip.open(DATA, "wt") as f:
@@ -125,7 +149,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.check:
         stored, bad = load()["full"], 0
         for s, c in pairs:
-            diff = differences(stored[f"{s}/{c}"], fingerprint(run(s, c, None)))
+            diff = differences(stored[f"{s}/{c}"], fingerprint(run(s, c, None), decimated=False))
+            if args.tolerant:
+                diff = [d for d in diff if "not bit for bit" not in d]
             bits = "the same" if not diff else "DIFFERENT"
             print(f"{bits:9s} {s}/{c}" + "".join(f"\n    {d}" for d in diff), flush=True)
             bad += bool(diff)
