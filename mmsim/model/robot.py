@@ -66,6 +66,37 @@ def load_scene(edit: Callable[[mujoco.MjSpec], None] | None = None, meshes: bool
         raise ModelError(f"{scene_path()}: {' '.join(str(err).split())}") from None
 
 
+# Sensors whose history (MuJoCo's `nsample`, delay 0) holds their value at every physics step of a control
+# period, so the period is one call, mj_step(m, d, n): the workspace sensor, the wrist centre in the world, and
+# (with a tool task) the tool frame's axes. A sensor's value is the state each step started from.
+WRIST_WORLD_SENSOR = "wrist_world"
+TOOL_AXIS_SENSORS = ("tool_xaxis", "tool_yaxis", "tool_zaxis")
+
+
+def sample_every_step(spec: mujoco.MjSpec, steps: int, tool_frame: bool) -> None:
+    """Give the workspace sensor a history of `steps` samples and add the wrist's (and the tool frame's) in the
+    world, for a control period of `steps` physics steps. Sensors do not change the dynamics."""
+    spec.sensor("wrist_from_shoulder").nsample = steps
+    wrist = spec.add_sensor(name=WRIST_WORLD_SENSOR, type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+                            objtype=mujoco.mjtObj.mjOBJ_SITE, objname="wrist_center")
+    wrist.nsample = steps
+    if tool_frame:
+        kinds = (mujoco.mjtSensor.mjSENS_FRAMEXAXIS, mujoco.mjtSensor.mjSENS_FRAMEYAXIS, mujoco.mjtSensor.mjSENS_FRAMEZAXIS)
+        for name, kind in zip(TOOL_AXIS_SENSORS, kinds):
+            axis = spec.add_sensor(name=name, type=kind, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="gripper")
+            axis.nsample = steps
+
+
+def history_values(model: mujoco.MjModel, data: mujoco.MjData, name: str) -> np.ndarray | None:
+    """(nsample, dim) view of a sensor's history in data, oldest first after every whole control period (the
+    ring's cursor is then at its end), or None for a sensor without one (or not in the model)."""
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
+    if sid < 0 or model.sensor_history[sid, 0] <= 0:
+        return None
+    n, dim, adr = int(model.sensor_history[sid, 0]), int(model.sensor_dim[sid]), int(model.sensor_historyadr[sid])
+    return data.history[adr + 2 + n:adr + 2 + n + n * dim].reshape(n, dim)  # after the user word and cursor, the times
+
+
 def _id(model: mujoco.MjModel, obj: mujoco.mjtObj, name: str, kind: str) -> int:
     i = mujoco.mj_name2id(model, obj, name)
     if i < 0:

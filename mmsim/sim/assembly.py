@@ -25,7 +25,7 @@ import mujoco
 from mmsim.control.api import Controller, ControllerSetup
 from mmsim.control.registry import check_ik, controller_class, controller_name, make_ik
 from mmsim.errors import ScenarioError
-from mmsim.model.robot import Robot, load_scene, shipped_robot
+from mmsim.model.robot import Robot, load_scene, sample_every_step, shipped_robot
 from mmsim.scenario.feasibility import ensure_checked
 from mmsim.scenario.types import Obstacle, Scenario
 from mmsim.sim.controller_calls import ControllerFailure, failure_of
@@ -57,7 +57,8 @@ def assemble(scenario: Scenario, controller="guarded", ik: str = "analytic") -> 
     name = controller_name(controller)
     shipped = shipped_robot()  # the robot the loader checks against: its constants are this scene's
     ensure_checked(scenario, shipped)
-    model = copy.copy(_compiled_scene(scenario.obstacles))  # the run changes its copy (timestep, timed obstacles)
+    # The run changes its copy (timestep, timed obstacles).
+    model = copy.copy(_compiled_scene(scenario.obstacles, scenario.rates.steps_per_tick, scenario.tool is not None))
     model.opt.timestep = scenario.rates.sim_dt
     robot = Robot.from_model(model)
     data = mujoco.MjData(model)
@@ -72,9 +73,14 @@ def assemble(scenario: Scenario, controller="guarded", ik: str = "analytic") -> 
 
 
 @functools.lru_cache(maxsize=8)
-def _compiled_scene(obstacles: tuple[Obstacle, ...]) -> mujoco.MjModel:
-    """The scene with these obstacles, compiled once per process (a compile costs ten times a copy)."""
-    return load_scene(lambda spec: add_obstacles(spec, obstacles))
+def _compiled_scene(obstacles: tuple[Obstacle, ...], steps_per_tick: int, tool_frame: bool) -> mujoco.MjModel:
+    """The scene with these obstacles and the sensors sampled at every physics step of a control period
+    (`mmsim.model.robot.sample_every_step`), compiled once per process (a compile costs ten times a copy)."""
+    def edit(spec: mujoco.MjSpec) -> None:
+        add_obstacles(spec, obstacles)
+        sample_every_step(spec, steps_per_tick, tool_frame)
+
+    return load_scene(edit)
 
 
 def check_start_contacts(scenario: Scenario, model: mujoco.MjModel, data: mujoco.MjData, robot: Robot) -> None:

@@ -50,6 +50,10 @@ class DisturbanceSchedule:
         self.windows = [(w.start, w.end, WINDOW_KINDS.index(w.kind), w.holds_robot) for w in scenario.windows()]
         self.hold_windows = [(a, b) for a, b, _, holds in self.windows if holds]
         self.rng = np.random.default_rng(scenario.seed)
+        # What the runner must hand over each tick: commands (holds, weakness, timed obstacles, pushes) and the
+        # measured base pose (noise). A scenario without them costs nothing each tick.
+        self.acts_on_commands = bool(self.holds or self.weak or self.obstacles or self.pushes)
+        self.acts_on_measurements = bool(self.noise)
         self._pushing = [False] * len(self.pushes)
         self._present = [True] * len(self.obstacles)
 

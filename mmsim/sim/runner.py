@@ -28,6 +28,7 @@ import numpy as np
 from mmsim.control.api import Command, Observation, Tick
 from mmsim.errors import NonFiniteCommand, OutputError
 from mmsim.model import workspace as wsp
+from mmsim.model.robot import TOOL_AXIS_SENSORS, WRIST_WORLD_SENSOR, history_values
 from mmsim.model.spec import JOINTS
 from mmsim.output.frames import Frame, Recorder, RunContext
 from mmsim.output.orientation import tool_errors
@@ -112,7 +113,10 @@ class Runner:
         self.tracker.reset(sc.start.s_A)
         self._ending = Ending(controller_error=p.controller_failure)
         self._base_meas = np.zeros(3)
-        self._qadr_base, self._qadr_arm = _as_slice(rb.qpos_adr[:3]), _as_slice(rb.qpos_adr[3:])
+        self._qadr_arm = _as_slice(rb.qpos_adr[3:])
+        self._qpos_order = rb.qpos_adr.tolist()  # base_x, base_y, base_yaw, j1..j6 in qpos
+        self._disturbed = p.disturbances.acts_on_commands  # nothing to walk through each tick when False
+        self._measured = p.disturbances.acts_on_measurements
         self.telemetry_fields = self._start_controller(d.time)
         n_fields = len(self.telemetry_fields)
         # t, actual base pose (3), actual wrist (3); with a tool task the actual tool frame (9, row-major) too
@@ -127,10 +131,16 @@ class Runner:
         self._n_sub = sc.rates.steps_per_tick
         self._ctrl_lo, self._ctrl_hi = rb.ctrl_min.tolist(), rb.ctrl_max.tolist()
         self._act = _as_slice(rb.actuator_id)
-        self._yaw_adr = int(rb.qpos_adr[2])
         self._sensor = d.sensordata[rb.sensor_wrist_adr:rb.sensor_wrist_adr + 3]  # view, refreshed by mj_step
         self._site_w = d.site_xpos[rb.site_wrist]
-        self._site_R = d.site_xmat[rb.site_gripper]  # the tool frame (a view, refreshed by mj_step)
+        # The period's physics is one call: the sensors' histories hold every step's value (the state it started
+        # from), so the workspace check reads them all, and the first step's wrist (and tool frame) is the one at t.
+        m = p.model
+        self._hist_rel = history_values(m, d, "wrist_from_shoulder")  # (n_sub, 3)
+        self._hist_wrist = history_values(m, d, WRIST_WORLD_SENSOR)[0]  # (3,): the wrist at t
+        if self._tool_frame:  # site_xmat's row-major order from the axes' histories (x, y, z columns)
+            axes = [history_values(m, d, name)[0] for name in TOOL_AXIS_SENSORS]
+            self._hist_tool = lambda: [axes[c][r] for r in range(3) for c in range(3)]
         self._warnings = d.warning.number  # a view of MuJoCo's warning counters
         self._mujoco_messages: list[str] = []
         self._ticks = 0
@@ -166,21 +176,27 @@ class Runner:
             return ()
         return fields
 
-    def _observe(self, t: float) -> Observation:
-        """The base pose estimate (odometry, possibly disturbed) and a copy of the joint angles at t."""
-        d, meas = self.parts.data, self._base_meas
-        meas[:] = d.qpos[self._qadr_base]
-        self.parts.disturbances.measure(t, meas)
-        return Observation(t, tuple(meas.tolist()), tuple(d.qpos[self._qadr_arm].tolist()))
+    def _observe(self, t: float, q: list[float] | None = None) -> Observation:
+        """The base pose estimate (odometry, possibly disturbed) and a copy of the joint angles at t; q: the
+        robot's nine positions (JOINTS order), when the caller has them."""
+        if q is None:
+            qpos = self.parts.data.qpos.tolist()
+            q = [qpos[i] for i in self._qpos_order]
+        if self._measured:
+            meas = self._base_meas
+            meas[:] = q[:3]
+            self.parts.disturbances.measure(t, meas)
+            return Observation(t, tuple(meas.tolist()), tuple(q[3:]))
+        return Observation(t, (q[0], q[1], q[2]), tuple(q[3:]))
 
-    def _command(self, t: float) -> Tick | None:
+    def _command(self, t: float, q: list[float]) -> Tick | None:
         """The controller's answer to this tick's observation, checked; None (the run ends) when it raised,
         answered with something that is not a command, or commanded a value that is not finite."""
         ending, name = self._ending, self.controller_name
         if ending.controller_error is not None:
             return None
         try:
-            out = self.parts.controller.step(self._observe(t))
+            out = self.parts.controller.step(self._observe(t, q))
         except NonFiniteCommand as err:  # a stage refused a command that is not finite
             ending.fault = Fault(t, f"the controller {name}: {err}")
             return None
@@ -215,15 +231,20 @@ class Runner:
         p = self.parts
         m, d, steps, n_sub = p.model, p.data, self._steps, self._n_sub
         t = d.time
-        out = self._command(t)
+        qpos = d.qpos.tolist()
+        q = [qpos[i] for i in self._qpos_order]  # the state at t, JOINTS order
+        out = self._command(t, q)
         if out is None:
             return False
         cmd = out.command
         # The base's wheels drive along its actual heading (a unicycle cannot move sideways, whatever the
-        # odometry believes): the unicycle command becomes world velocities with the simulated yaw.
-        ctrl = p.robot.actuator_commands(d.qpos[self._yaw_adr], float(cmd.v_B), float(cmd.omega_B),
-                                         [float(v) for v in cmd.q_dot])
-        p.disturbances.command(t, ctrl, d)
+        # odometry believes): the unicycle command becomes world velocities with the simulated yaw (eq. 3).
+        v, yaw = float(cmd.v_B), q[2]
+        qd = cmd.q_dot
+        ctrl = [v * math.cos(yaw), v * math.sin(yaw), float(cmd.omega_B), float(qd[0]), float(qd[1]), float(qd[2]),
+                float(qd[3]), float(qd[4]), float(qd[5])]
+        if self._disturbed:
+            p.disturbances.command(t, ctrl, d)
         lo, hi = self._ctrl_lo, self._ctrl_hi
         for i in range(9):
             c = ctrl[i]
@@ -235,40 +256,39 @@ class Runner:
                 self._clipped[i] += 1
         d.ctrl[self._act] = ctrl
 
-        f64, f32, n = self._tick_f64, self._tick_f32, self._ticks
-        if n == f64.a.shape[0]:
-            f64.reserve(1)
-            f32.reserve(1)
-        row = f64.a[n]
-        row[0] = t
-        row[1:4] = d.qpos[self._qadr_base]
-        row32 = f32.a[n]
-        row32[:9] = ctrl
-        row32[9:] = out.telemetry
         if steps.fill + n_sub > steps.block.shape[0]:
             steps.reduce()
-        block, k0 = steps.block, steps.fill
-        sensor, site_w = self._sensor, self._site_w
-        for k in range(n_sub):
+        if self._frames is None:
+            mujoco.mj_step(m, d, n_sub)
+        else:  # a recorder sees the state at t: after the first step, whose forward pass computed it
             mujoco.mj_step(m, d)
-            block[k0 + k] = sensor  # sensors and sites hold the state this step started from
-            if k == 0:  # so after the first step they describe the state at t
-                row[4:7] = site_w
-                if self._tool_frame:
-                    row[7:16] = self._site_R
-                if self._frames is not None:
-                    self._log(t, out.telemetry)
+            self._log(t, out.telemetry)
+            if n_sub > 1:
+                mujoco.mj_step(m, d, n_sub - 1)
         w = self._warnings
         if w[_DIVERGED[0]] or w[_DIVERGED[1]] or w[_DIVERGED[2]] or not math.isfinite(d.qpos[0] + d.qvel[0]):
             detail = " ".join(self._mujoco_messages[-1].split()) if self._mujoco_messages else "non-finite state"
             self._ending.fault = Fault(t, f"MuJoCo: {detail}")
             return False  # this period's rows are not kept: the state they describe diverged
+        k0 = steps.fill
+        steps.block[k0:k0 + n_sub] = self._hist_rel  # every step's workspace sensor (the state it started from)
         steps.fill = k0 + n_sub
+        f64, f32, n = self._tick_f64, self._tick_f32, self._ticks
+        if n == f64.a.shape[0]:
+            f64.reserve(1)
+            f32.reserve(1)
+        x, y, z = self._hist_wrist.tolist()  # the wrist at t
+        if self._tool_frame:
+            f64.a[n] = [t, q[0], q[1], q[2], x, y, z, *self._hist_tool()]
+        else:
+            f64.a[n] = (t, q[0], q[1], q[2], x, y, z)
+        row32 = f32.a[n]
+        row32[:9] = ctrl
+        row32[9:] = out.telemetry
         self._ticks = f64.n = f32.n = n + 1
 
         # Progress along the path, completion and stalls, from the actual wrist at t.
         sc, tracker, ending = self.scenario, self.tracker, self._ending
-        x, y, z = row[4:7].tolist()
         tracker.update(t, x, y, z)
         if self._has_holds and p.disturbances.holding(t):
             self._last_hold = t
