@@ -81,7 +81,7 @@ def malformed(out: object, n_fields: int, fields: tuple[str, ...]) -> str | None
 def _is_number(value: object) -> bool:
     try:
         float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # (an int too large for a float)
         return False
     return not isinstance(value, (str, bytes))
 

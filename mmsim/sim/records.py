@@ -1,7 +1,9 @@
 """Records of a run that grow with what was simulated (never preallocated for the whole duration).
 
-- `GrowingRows`: per-tick rows; the capacity doubles when full (in place where the allocator can, so the
+- `GrowingRows`: rows of an array; the capacity doubles when full (in place where the allocator can, so the
   peak is not two copies) and the array is trimmed to its length at the end.
+- `TickRows`: the per-tick rows, one call a tick: the values are packed as float64 into a staging block of
+  `TICK_CHUNK` rows (struct, no numpy call per tick), and each full block is stored in the row's dtype.
 - `StepStats`: the per-physics-step workspace check. The runner writes the sensor's vector (wrist minus
   shoulder, base axes) of every step into a block; each full block is reduced exactly, in float64 (the
   violation count, the first violation, the extremes), and stored as float32 distances. A step whose
@@ -11,11 +13,13 @@
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 
 STEP_BLOCK = 8192  # physics steps reduced at a time
 FIRST_CAPACITY = 4096  # rows before the first growth
+TICK_CHUNK = 256  # per-tick rows staged before they are stored
 
 
 class GrowingRows:
@@ -40,6 +44,44 @@ class GrowingRows:
         """The filled rows; the buffer is trimmed to them (no copy) and must not be appended to again."""
         self.a.resize((self.n, self.a.shape[1]), refcheck=False)
         return self.a
+
+
+class TickRows:
+    """Rows of `width` numbers, one `add` a tick, kept as `dtype` (float64 -> float32 rounds to nearest, as
+    numpy's assignment does). Anything `float()` takes (ints, bools, numpy scalars) is a number."""
+
+    def __init__(self, width: int, dtype=np.float64, chunk: int = TICK_CHUNK):
+        self._stage = np.empty((chunk, width))
+        self._view = memoryview(self._stage).cast("B")
+        self._pack = struct.Struct(f"{width}d").pack_into
+        self._row_bytes, self._chunk = 8 * width, chunk
+        self._fill = 0
+        self._rows = GrowingRows(width, dtype)
+
+    def add(self, values) -> None:
+        """Append one row (a sequence of `width` numbers)."""
+        self._pack(self._view, self._fill * self._row_bytes, *values)
+        self.commit()
+
+    def stage(self, values) -> None:
+        """Write the next row without keeping it yet (`commit` keeps it); raises struct.error (or
+        OverflowError) for a value that is not a number, and nothing is kept."""
+        self._pack(self._view, self._fill * self._row_bytes, *values)
+
+    def commit(self) -> None:
+        """Keep the row last staged."""
+        self._fill += 1
+        if self._fill == self._chunk:
+            self._store()
+
+    def _store(self) -> None:
+        self._rows.extend(self._stage[:self._fill])
+        self._fill = 0
+
+    def rows(self) -> np.ndarray:
+        """All rows; no row may be added after."""
+        self._store()
+        return self._rows.rows()
 
 
 class StepStats:

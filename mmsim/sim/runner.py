@@ -19,6 +19,8 @@ running a Runner twice gives the same result twice.
 from __future__ import annotations
 
 import math
+import operator
+import struct
 import time
 from collections.abc import Callable
 
@@ -38,7 +40,7 @@ from mmsim.scenario.types import Scenario
 from mmsim.sim.assembly import RunParts, assemble
 from mmsim.sim.controller_calls import ControllerFailure, failure_of, malformed, not_finite
 from mmsim.sim.ending import PACE_WINDOW_S, Ending, Fault, StallState, stall_reason, verdict_of
-from mmsim.sim.records import GrowingRows, StepStats
+from mmsim.sim.records import StepStats, TickRows
 
 # After the wrist reaches the path's end, the run goes on this long for it to settle [s].
 SETTLE_AFTER_COMPLETION_S = 1.0
@@ -114,15 +116,21 @@ class Runner:
         self._ending = Ending(controller_error=p.controller_failure)
         self._base_meas = np.zeros(3)
         self._qadr_arm = _as_slice(rb.qpos_adr[3:])
-        self._qpos_order = rb.qpos_adr.tolist()  # base_x, base_y, base_yaw, j1..j6 in qpos
+        # The robot's nine positions, as a flat view of MjData's qpos when they are in order (they are in the
+        # shipped scene), read once a tick; fetched once a run, like every MjData array the tick touches.
+        qadr = _as_slice(rb.qpos_adr)
+        self._q9 = _flat(d.qpos[qadr]) if isinstance(qadr, slice) else None
+        self._pick = operator.itemgetter(*rb.qpos_adr.tolist())  # otherwise: qpos list -> JOINTS order
+        self._qpos, self._qvel = _flat(d.qpos), _flat(d.qvel)
         self._disturbed = p.disturbances.acts_on_commands  # nothing to walk through each tick when False
         self._measured = p.disturbances.acts_on_measurements
         self.telemetry_fields = self._start_controller(d.time)
         n_fields = len(self.telemetry_fields)
-        # t, actual base pose (3), actual wrist (3); with a tool task the actual tool frame (9, row-major) too
+        # Per-tick rows: float64 t, actual base pose (3), actual wrist (3), with a tool task the actual tool frame
+        # (9, row-major) too; float32 actuator commands (9) and telemetry.
         self._tool_frame = sc.tool is not None
-        self._tick_f64 = GrowingRows(16 if self._tool_frame else 7)
-        self._tick_f32 = GrowingRows(9 + n_fields, np.float32)  # actuator commands, telemetry
+        self._rows64 = TickRows(16 if self._tool_frame else 7)
+        self._rows32 = TickRows(9 + n_fields, np.float32)
         self._steps = StepStats(sc.workspace.P_min, sc.workspace.P_max)
         self._clipped = [0] * 9
         self._has_holds = bool(p.disturbances.hold_windows)
@@ -130,17 +138,19 @@ class Runner:
         self._last_hold = -math.inf
         self._n_sub = sc.rates.steps_per_tick
         self._ctrl_lo, self._ctrl_hi = rb.ctrl_min.tolist(), rb.ctrl_max.tolist()
-        self._act = _as_slice(rb.actuator_id)
+        act = _as_slice(rb.actuator_id)
+        self._ctrl = _flat(d.ctrl[act]) if isinstance(act, slice) else None  # the actuators, when in order
+        self._act = act
         self._sensor = d.sensordata[rb.sensor_wrist_adr:rb.sensor_wrist_adr + 3]  # view, refreshed by mj_step
         self._site_w = d.site_xpos[rb.site_wrist]
         # The period's physics is one call: the sensors' histories hold every step's value (the state it started
         # from), so the workspace check reads them all, and the first step's wrist (and tool frame) is the one at t.
         m = p.model
-        self._hist_rel = history_values(m, d, "wrist_from_shoulder")  # (n_sub, 3)
-        self._hist_wrist = history_values(m, d, WRIST_WORLD_SENSOR)[0]  # (3,): the wrist at t
-        if self._tool_frame:  # site_xmat's row-major order from the axes' histories (x, y, z columns)
-            axes = [history_values(m, d, name)[0] for name in TOOL_AXIS_SENSORS]
-            self._hist_tool = lambda: [axes[c][r] for r in range(3) for c in range(3)]
+        self._hist_rel = _flat(history_values(m, d, "wrist_from_shoulder"))  # (n_sub, 3), flat
+        self._hist_wrist = _flat(history_values(m, d, WRIST_WORLD_SENSOR)[0])  # (3,): the wrist at t
+        self._block = _flat(self._steps.block)
+        if self._tool_frame:  # the tool frame's axes at t (its rotation's columns)
+            self._hist_axes = tuple(history_values(m, d, name)[0] for name in TOOL_AXIS_SENSORS)
         self._warnings = d.warning.number  # a view of MuJoCo's warning counters
         self._mujoco_messages: list[str] = []
         self._ticks = 0
@@ -176,20 +186,23 @@ class Runner:
             return ()
         return fields
 
-    def _observe(self, t: float, q: list[float] | None = None) -> Observation:
+    def _observe(self, t: float, q: tuple[float, ...] | None = None) -> Observation:
         """The base pose estimate (odometry, possibly disturbed) and a copy of the joint angles at t; q: the
         robot's nine positions (JOINTS order), when the caller has them."""
         if q is None:
-            qpos = self.parts.data.qpos.tolist()
-            q = [qpos[i] for i in self._qpos_order]
+            q = self._positions()
         if self._measured:
             meas = self._base_meas
             meas[:] = q[:3]
             self.parts.disturbances.measure(t, meas)
-            return Observation(t, tuple(meas.tolist()), tuple(q[3:]))
-        return Observation(t, (q[0], q[1], q[2]), tuple(q[3:]))
+            return Observation(t, tuple(meas.tolist()), q[3:])
+        return Observation(t, q[:3], q[3:])
 
-    def _command(self, t: float, q: list[float]) -> Tick | None:
+    def _positions(self) -> tuple[float, ...]:
+        """The robot's nine positions now (base x, y, yaw, j1..j6: JOINTS order)."""
+        return tuple(self._q9.tolist()) if self._q9 is not None else self._pick(self._qpos.tolist())
+
+    def _command(self, t: float, q: tuple[float, ...]) -> Tick | None:
         """The controller's answer to this tick's observation, checked; None (the run ends) when it raised,
         answered with something that is not a command, or commanded a value that is not finite."""
         ending, name = self._ending, self.controller_name
@@ -214,9 +227,9 @@ class Runner:
         cmd = out.command
         try:
             q = cmd.q_dot
-            total = cmd.v_B + cmd.omega_B + q[0] + q[1] + q[2] + q[3] + q[4] + q[5]
-            bad = not_finite(cmd) if total - total != 0.0 else None  # inf or NaN somewhere (or an overflow)
-        except (TypeError, ValueError):
+            total = 0.0 + cmd.v_B + cmd.omega_B + q[0] + q[1] + q[2] + q[3] + q[4] + q[5]  # (floats: an int too
+            bad = not_finite(cmd) if total - total != 0.0 else None  # large for one overflows); inf or NaN
+        except (TypeError, ValueError, OverflowError):
             bad, problem = None, malformed(out, len(fields), fields) or "returned a command that is not numbers"
             ending.controller_error = ControllerFailure(t, "step", f"the controller {name} {problem} at t = {t:.3f} s",
                                                         None, ())
@@ -231,8 +244,7 @@ class Runner:
         p = self.parts
         m, d, steps, n_sub = p.model, p.data, self._steps, self._n_sub
         t = d.time
-        qpos = d.qpos.tolist()
-        q = [qpos[i] for i in self._qpos_order]  # the state at t, JOINTS order
+        q = self._positions()  # the state at t
         out = self._command(t, q)
         if out is None:
             return False
@@ -254,7 +266,19 @@ class Runner:
                     return False
                 ctrl[i] = lo[i] if c < lo[i] else hi[i]
                 self._clipped[i] += 1
-        d.ctrl[self._act] = ctrl
+        try:  # the row of commands and telemetry, before anything moves: telemetry that is not numbers ends it
+            self._rows32.stage((*ctrl, *out.telemetry))
+        except (struct.error, OverflowError, TypeError, ValueError):
+            fields = self.telemetry_fields
+            problem = malformed(out, len(fields), fields) or "returned telemetry that is not numbers"
+            self._ending.controller_error = ControllerFailure(
+                t, "step", f"the controller {self.controller_name} {problem} at t = {t:.3f} s", None, ())
+            return False
+        u = self._ctrl
+        if u is not None:  # element by element: a memoryview takes floats without numpy's conversion
+            u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7], u[8] = ctrl
+        else:
+            d.ctrl[self._act] = ctrl
 
         if steps.fill + n_sub > steps.block.shape[0]:
             steps.reduce()
@@ -266,26 +290,22 @@ class Runner:
             if n_sub > 1:
                 mujoco.mj_step(m, d, n_sub - 1)
         w = self._warnings
-        if w[_DIVERGED[0]] or w[_DIVERGED[1]] or w[_DIVERGED[2]] or not math.isfinite(d.qpos[0] + d.qvel[0]):
+        if w[_DIVERGED[0]] or w[_DIVERGED[1]] or w[_DIVERGED[2]] or not math.isfinite(self._qpos[0] + self._qvel[0]):
             detail = " ".join(self._mujoco_messages[-1].split()) if self._mujoco_messages else "non-finite state"
             self._ending.fault = Fault(t, f"MuJoCo: {detail}")
             return False  # this period's rows are not kept: the state they describe diverged
         k0 = steps.fill
-        steps.block[k0:k0 + n_sub] = self._hist_rel  # every step's workspace sensor (the state it started from)
-        steps.fill = k0 + n_sub
-        f64, f32, n = self._tick_f64, self._tick_f32, self._ticks
-        if n == f64.a.shape[0]:
-            f64.reserve(1)
-            f32.reserve(1)
+        self._block[3 * k0:3 * (k0 + n_sub)] = self._hist_rel  # every step's workspace sensor (the state it
+        steps.fill = k0 + n_sub  # started from)
         x, y, z = self._hist_wrist.tolist()  # the wrist at t
-        if self._tool_frame:
-            f64.a[n] = [t, q[0], q[1], q[2], x, y, z, *self._hist_tool()]
+        if self._tool_frame:  # row-major: (x, y, z axes) as the rotation's columns
+            (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = (a.tolist() for a in self._hist_axes)
+            self._rows64.add((t, q[0], q[1], q[2], x, y, z, x0, y0, z0, x1, y1, z1, x2, y2, z2))
         else:
-            f64.a[n] = (t, q[0], q[1], q[2], x, y, z)
-        row32 = f32.a[n]
-        row32[:9] = ctrl
-        row32[9:] = out.telemetry
-        self._ticks = f64.n = f32.n = n + 1
+            self._rows64.add((t, q[0], q[1], q[2], x, y, z))
+        self._rows32.commit()
+        n = self._ticks
+        self._ticks = n + 1
 
         # Progress along the path, completion and stalls, from the actual wrist at t.
         sc, tracker, ending = self.scenario, self.tracker, self._ending
@@ -365,7 +385,7 @@ class Runner:
         wall = time.perf_counter() - self._wall0
         output_failures = self._end_outputs()
         sc, ending, geom = self.scenario, self._ending, p.robot.geometry
-        ticks64, ticks32 = self._tick_f64.rows(), self._tick_f32.rows()
+        ticks64, ticks32 = self._rows64.rows(), self._rows32.rows()
         wrist = ticks64[:, 4:7]
         distances = steps.distances.rows()
         sim_dt = sc.rates.sim_dt
@@ -401,6 +421,14 @@ class Runner:
             controller_failure=None if ending.controller_error is None else ending.controller_error.as_dict(),
             output_failures=output_failures, **tool)
         return self.result
+
+
+def _flat(a: np.ndarray) -> memoryview:
+    """A flat float64 memoryview of a C-contiguous array: it reads and writes Python floats without numpy's
+    per-call conversions (the tick's way into MjData's arrays)."""
+    if not (a.flags.c_contiguous and a.dtype == np.float64):
+        raise ValueError("a flat view needs a C-contiguous float64 array")  # (a copy would be written in vain)
+    return memoryview(a).cast("B").cast("d")
 
 
 def _as_slice(index: np.ndarray) -> slice | np.ndarray:

@@ -9,12 +9,14 @@ FAILURES = "tests/test_controller_failures.py"
 
 PLANTS = [
     Plant("per-step check from the tick's start repeated", "mmsim/sim/runner.py",
-          "block[k0 + k] = sensor  # sensors",
-          "block[k0 + k] = sensor if k == 0 else block[k0]  # sensors",
+          "self._block[3 * k0:3 * (k0 + n_sub)] = self._hist_rel  # every step's workspace sensor",
+          "for k in range(n_sub):\n"
+          "            self._block[3 * (k0 + k):3 * (k0 + k + 1)] = self._hist_rel[:3]  # every step's workspace sensor",
           (f"{CHECKS}::test_the_per_step_distance_is_the_simulated_one_at_every_step",)),
     Plant("shoulder at the odometry's base pose", "mmsim/sim/runner.py",
-          "block[k0 + k] = sensor  # sensors",
-          "block[k0 + k] = site_w - (self._base_meas[0], self._base_meas[1], 1.3218)  # sensors",
+          "self._block[3 * k0:3 * (k0 + n_sub)] = self._hist_rel  # every step's workspace sensor",
+          "steps.block[k0:k0 + n_sub] = (history_values(m, d, WRIST_WORLD_SENSOR)"
+          " - (self._base_meas[0], self._base_meas[1], 1.3218))  # every step's workspace sensor",
           (f"{CHECKS}::test_the_per_step_distance_is_the_simulated_one_at_every_step",)),
     Plant("min margin against P_max only", "mmsim/sim/records.py",
           "return min(self.min_distance - self.P_min, self.P_max - self.max_distance)",
@@ -38,7 +40,9 @@ PLANTS = [
           (f"{FAILURES}::test_a_failing_controller_ends_the_run_with_its_verdict",)),
     Plant("a diverged tick's rows kept", "mmsim/sim/runner.py",
           "            return False  # this period's rows are not kept",
-          "            steps.fill = k0 + n_sub\n            self._ticks = f64.n = f32.n = n + 1\n"
+          "            steps.fill += n_sub\n            self._rows32.commit()\n"
+          "            self._rows64.add((t, q[0], q[1], q[2], *self._hist_wrist.tolist()) + (0.0,) * (9 * self._tool_frame))\n"
+          "            self._ticks += 1\n"
           "            return False  # this period's rows are not kept",
           (f"{CHECKS}::test_a_diverged_tick_ends_the_run_and_leaves_no_row",)),
     Plant("the nominal command passed on when the solver fails", "mmsim/control/safety_filter.py",

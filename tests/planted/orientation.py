@@ -62,7 +62,8 @@ PLANTS = [
     Plant("loader's wrist check skips j5", "mmsim/scenario/tool_feasibility.py",
           "for j in (4, 3, 5):", "for j in (3, 5):",
           (f"{_TASK}::test_rejections_name_the_field[tool_axis_away_from_the_forearm]",)),
-    Plant("the runner records the wrist centre's frame as the tool's", "mmsim/sim/runner.py",
-          "self._site_R = d.site_xmat[rb.site_gripper]", "self._site_R = d.site_xmat[rb.site_wrist]",
+    Plant("the runner records the wrist centre's frame as the tool's", "mmsim/model/robot.py",
+          'objtype=mujoco.mjtObj.mjOBJ_SITE, objname="gripper")',
+          'objtype=mujoco.mjtObj.mjOBJ_SITE, objname="wrist_center")',
           (f"{_TASK}::test_the_errors_are_measured_from_the_simulated_tool_at_the_point_of_the_path_where_it_is",)),
 ]
