@@ -1,6 +1,7 @@
 """mmsim's performance on this machine: closed loop against bare physics, analytic IK against mink, sweeps.
 
     python benchmarks/bench.py [--controller guarded|paper] [--repeats 5] [--out benchmarks/results/bench.json]
+    python benchmarks/bench.py --readme       # and write README's speed table from this run
 
 Prints a table and writes JSON. Every number is the median of `--repeats` runs in this one process (the
 sweep's workers are child processes). See benchmarks/README.md for what each number means and the targets.
@@ -39,7 +40,9 @@ from mmsim.sim.runner import Runner
 
 DEFAULT_OUT = REPO / "benchmarks" / "results" / "bench.json"
 # Targets (benchmarks/README.md).
-TARGET_LOOP_OVER_PHYSICS = 2.0  # closed loop without recording: at most this many times bare mj_step
+TARGET_GUARDED_OVER_PHYSICS = 1.3  # guarded closed loop, analytic IK, no recording: at most this many times
+TARGET_PAPER_OVER_PHYSICS = 1.2  # a Python loop of mj_step on the same model; paper's at most this
+TARGET_RECORDING_SHARE = 0.3  # recording an .rrd at most this share of the recorded run's wall time
 TARGET_MINK_OVER_ANALYTIC = 20.0  # the analytic inverse at least this many times faster than mink
 TARGET_SWEEP_SPEEDUP_2 = 1.8  # 2 workers at least this many times the throughput of 1
 IK_STATES = 2000  # states per timing of the IK paths
@@ -47,6 +50,12 @@ REGULAR_M = 0.05  # the IK states are this far from both singularities [m]
 SWEEP_TRIALS = 24  # whole-scenario trials, so the pool start-up (about 0.3 s) weighs as in real use
 SWEEP_TRIAL_S = 30.0  # simulated duration of one sweep trial [s]; shipped scenarios run 30-60 s
 PROFILE_TOP = 15
+LOOP_CONFIGS = (  # (row, controller, IK, recording an .rrd)
+    ("closed_loop_guarded", "guarded", "analytic", False),
+    ("closed_loop_paper", "paper", "analytic", False),
+    ("closed_loop_guarded_mink", "guarded", "mink", False),
+    ("closed_loop_guarded_recording", "guarded", "analytic", True),
+)
 
 
 def scenario(duration: float, seed: int = 0) -> Scenario:
@@ -151,40 +160,108 @@ def replayed_physics(model: mujoco.MjModel, sc: Scenario, ctrl_ticks: np.ndarray
     return time.perf_counter() - t0
 
 
-def bench_closed_loop(controller: str, repeats: int, duration: float, notes: list[str]) -> dict:
-    """Per-step cost of each configuration and of bare physics, interleaved round by round.
+def c_floor_physics(model: mujoco.MjModel, n_ticks: int, n_sub: int) -> float:
+    """Wall time of n_ticks calls of mj_step(m, d, n_sub) [s]: the physics of a run with no Python between
+    the steps of a control period, the floor a closed loop that steps once per tick cannot go below."""
+    data = mujoco.MjData(model)
+    Robot.from_model(model).reset(data, (0.0, 0.0, 0.0))
+    step = mujoco.mj_step
+    t0 = time.perf_counter()
+    for _ in range(n_ticks):
+        step(model, data, n_sub)
+    return time.perf_counter() - t0
+
+
+def controller_alone(controller: str, duration: float, repeats: int) -> float:
+    """[us] per tick of the controller's `step` alone: a run's observations replayed into a fresh controller
+    (the same arithmetic as in the closed loop), the best of `repeats`."""
+    sc = scenario(duration)
+    runner = Runner(sc, controller=controller, ik="analytic")
+    runner.reset()
+    seen, step = [], runner.parts.controller.step
+    runner.parts.controller.step = lambda obs: (seen.append(obs), step(obs))[1]
+    while runner.tick():
+        pass
+    best = math.inf
+    for _ in range(repeats):
+        fresh = Runner(sc, controller=controller, ik="analytic")
+        fresh.reset()
+        fresh_step = fresh.parts.controller.step
+        t0 = time.perf_counter()
+        for obs in seen:
+            fresh_step(obs)
+        best = min(best, time.perf_counter() - t0)
+    return 1e6 * best / len(seen)
+
+
+def finish_alone(controller: str, duration: float, repeats: int) -> float:
+    """[ms] of `Runner.finish()` (the result: the exact path error, the verdict, the arrays), best of repeats."""
+    best = math.inf
+    for _ in range(repeats):
+        runner = Runner(scenario(duration), controller=controller, ik="analytic")
+        runner.reset()
+        while runner.tick():
+            pass
+        t0 = time.perf_counter()
+        runner.finish()
+        best = min(best, time.perf_counter() - t0)
+    return 1e3 * best
+
+
+def bench_closed_loop(repeats: int, duration: float, notes: list[str]) -> dict:
+    """Per-step cost of each configuration, of bare physics and of its C floor, interleaved round by round.
 
     Each round times every row once, so a change in the machine's load hits all rows alike; a row's ratio
-    is the median over rounds of (row / bare mj_step) within the round.
+    is the median over rounds of (row / bare mj_step) within the round, its spread the rounds' min and max.
+    Then, for `guarded` and `paper`, where the microseconds above the C floor go: the controller's `step`
+    alone, `finish()` per run, and the runner's own bookkeeping (the rest).
     """
     sc = scenario(duration)
-    model = Runner(sc, controller=controller).parts.model  # the scene the runner builds, same timestep
-    configs = [("analytic", False), ("mink", False), ("analytic", True)]
-    _, steps, first = closed_loop(controller, "analytic", duration)  # warm-up; its commands are replayed
+    model = Runner(sc, controller="guarded").parts.model  # the scene the runner builds, same timestep
+    n_sub = sc.rates.steps_per_tick
+    _, steps, first = closed_loop("guarded", "analytic", duration)  # warm-up; its commands are replayed
     ctrl_ticks = first.ctrl
+    n_ticks = steps // n_sub
     bare_physics(model, steps)  # warm-up of the bare loop too
-    keys = ["bare_mj_step", "replayed_mj_step"] + [f"closed_loop_{ik}" + ("_recording" if rec else "")
-                                                   for ik, rec in configs]
+    keys = ["bare_mj_step", "c_floor_mj_step_nstep", "replayed_mj_step"] + [k for k, *_ in LOOP_CONFIGS]
     per_step = {k: [] for k in keys}  # [us]
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(repeats):
             per_step["bare_mj_step"].append(1e6 * bare_physics(model, steps) / steps)
-            n_replay = ctrl_ticks.shape[0] * sc.rates.steps_per_tick
+            per_step["c_floor_mj_step_nstep"].append(1e6 * c_floor_physics(model, n_ticks, n_sub) / (n_ticks * n_sub))
+            n_replay = ctrl_ticks.shape[0] * n_sub
             per_step["replayed_mj_step"].append(1e6 * replayed_physics(model, sc, ctrl_ticks) / n_replay)
-            for key, (ik, record) in zip(keys[2:], configs):
+            for key, controller, ik, record in LOOP_CONFIGS:
                 wall, n, _ = closed_loop(controller, ik, duration, Path(tmp) if record else None)
                 per_step[key].append(1e6 * wall / n)
     bare = per_step["bare_mj_step"]
     rows = {}
     for key in keys:
+        ratios = [x / b for x, b in zip(per_step[key], bare)]
         rows[key] = {
             "us_per_step": statistics.median(per_step[key]),
-            "over_bare": statistics.median(x / b for x, b in zip(per_step[key], bare)),
+            "over_bare": statistics.median(ratios),
+            "over_bare_min": min(ratios),
+            "over_bare_max": max(ratios),
             "runs_us_per_step": per_step[key],
             "steps": steps,
         }
-    for key, (ik, record) in zip(keys[2:], configs):
+    for key, controller, ik, record in LOOP_CONFIGS:
         rows[key].update(controller=controller, ik=ik, recording=record)
+    floor_tick = n_sub * rows["c_floor_mj_step_nstep"]["us_per_step"]
+    for key, controller, ik, record in LOOP_CONFIGS:
+        if ik != "analytic" or record:
+            continue
+        tick = n_sub * rows[key]["us_per_step"]
+        ctrl_us = controller_alone(controller, duration, repeats)
+        finish_ms = finish_alone(controller, duration, max(1, repeats // 2))
+        rows[key]["above_c_floor_us_per_tick"] = {
+            "total": tick - floor_tick,
+            "controller_step": ctrl_us,
+            "finish_per_tick": 1e3 * finish_ms / n_ticks,
+            "runner": tick - floor_tick - ctrl_us - 1e3 * finish_ms / n_ticks,
+        }
+        rows[key]["finish_ms_per_run"] = finish_ms
     return rows
 
 
@@ -334,10 +411,16 @@ def profile_closed_loop(controller: str, duration: float) -> list[dict]:
 
 
 def targets(loop: dict, ik: dict, sweep: dict) -> list[dict]:
-    ratio_loop = loop["closed_loop_analytic"]["over_bare"]
+    guarded, paper = loop["closed_loop_guarded"]["over_bare"], loop["closed_loop_paper"]["over_bare"]
+    recorded = loop["closed_loop_guarded_recording"]["us_per_step"]
+    share = 1.0 - loop["closed_loop_guarded"]["us_per_step"] / recorded
     return [
-        {"target": f"closed loop (no recording) <= {TARGET_LOOP_OVER_PHYSICS:g}x bare mj_step",
-         "ratio": ratio_loop, "met": ratio_loop <= TARGET_LOOP_OVER_PHYSICS},
+        {"target": f"guarded closed loop (analytic IK, no recording) <= {TARGET_GUARDED_OVER_PHYSICS:g}x a Python "
+                   "loop of mj_step", "ratio": guarded, "met": guarded <= TARGET_GUARDED_OVER_PHYSICS},
+        {"target": f"paper closed loop (analytic IK, no recording) <= {TARGET_PAPER_OVER_PHYSICS:g}x a Python "
+                   "loop of mj_step", "ratio": paper, "met": paper <= TARGET_PAPER_OVER_PHYSICS},
+        {"target": f"recording an .rrd <= {TARGET_RECORDING_SHARE:.0%} of the recorded run's time",
+         "ratio": share, "met": share <= TARGET_RECORDING_SHARE, "unit": "share"},
         {"target": f"analytic IK >= {TARGET_MINK_OVER_ANALYTIC:g}x faster than mink",
          "ratio": ik["mink_over_analytic"], "met": ik["mink_over_analytic"] >= TARGET_MINK_OVER_ANALYTIC},
         {"target": f"sweep ({sweep['via']}) on 2 workers >= {TARGET_SWEEP_SPEEDUP_2:g}x one worker",
@@ -355,14 +438,20 @@ def table(report: dict) -> str:
         f"1-min load average: {env['load_average_at_start']:.2f} at start, "
         f"{env.get('load_average_at_end', math.nan):.2f} at end (other work on the machine skews the numbers)",
         f"median of {report['repeats']} runs; closed loop: {report['duration_s']:g} s simulated, "
-        f"controller {report['controller']}, sim_dt 1 ms, ctrl_dt 10 ms",
+        f"closed loop under guarded and paper, sweep and profile under {report['controller']}, sim_dt 1 ms, ctrl_dt 10 ms",
         "",
         f"{'quantity':<44}{'median':>12}  {'unit':<10}{'ratio':>10}",
     ]
-    for key in ("bare_mj_step", "replayed_mj_step", "closed_loop_analytic", "closed_loop_mink", "closed_loop_analytic_recording"):
-        if key in loop:
-            row = loop[key]
-            lines.append(f"{key:<44}{row['us_per_step']:>12.2f}  {'us/step':<10}{row['over_bare']:>9.2f}x")
+    for key in ("bare_mj_step", "c_floor_mj_step_nstep", "replayed_mj_step", *(k for k, *_ in LOOP_CONFIGS)):
+        row = loop[key]
+        lines.append(f"{key:<44}{row['us_per_step']:>12.2f}  {'us/step':<10}{row['over_bare']:>9.2f}x"
+                     f"  ({row['over_bare_min']:.2f}-{row['over_bare_max']:.2f})")
+    for key, controller, *_ in LOOP_CONFIGS:
+        above = loop[key].get("above_c_floor_us_per_tick")
+        if above:
+            lines.append(f"{controller + ' above the C floor, per tick':<44}{above['total']:>12.1f}  {'us/tick':<10}"
+                         f"  = step {above['controller_step']:.1f} + runner {above['runner']:.1f}"
+                         f" + finish {above['finish_per_tick']:.1f} ({loop[key]['finish_ms_per_run']:.1f} ms a run)")
     lines.append(f"{'ik_analytic (arm_joint_velocities, out=)':<44}{ik['analytic_us']:>12.2f}  {'us/tick':<10}")
     lines.append(f"{'ik_mink (MinkArmIK.solve)':<44}{ik['mink_us']:>12.2f}  {'us/tick':<10}"
                  f"{ik['mink_over_analytic']:>9.1f}x")
@@ -376,7 +465,8 @@ def table(report: dict) -> str:
             lines.append(f"{label:<44}{row['trials_per_s']:>12.2f}  {'trials/s':<10}{ratio}")
     lines += ["", "targets:"]
     for t in report["targets"]:
-        lines.append(f"  [{'met' if t['met'] else 'MISSED':>6}] {t['target']}: {t['ratio']:.2f}x")
+        value = f"{t['ratio']:.0%}" if t.get("unit") == "share" else f"{t['ratio']:.2f}x"
+        lines.append(f"  [{'PASS' if t['met'] else 'MISSED':>6}] {t['target']}: {value}")
     if report["notes"]:
         lines += ["", "notes:"] + [f"  - {n}" for n in report["notes"]]
     if report.get("profile"):
@@ -385,6 +475,54 @@ def table(report: dict) -> str:
         for r in report["profile"]:
             lines.append(f"  {r['tottime_s']:>9.3f} {100 * r['share_of_total']:>5.1f}% {r['ncalls']:>8}  {r['function']}")
     return "\n".join(lines)
+
+
+README = REPO / "README.md"
+README_BEGIN, README_END = "<!-- bench.py speed table -->\n", "<!-- end of bench.py speed table -->\n"
+
+
+def markdown(report: dict) -> str:
+    """README's speed table: the machine, the closed loop's rows against bare physics, every target's verdict."""
+    env, loop = report["environment"], report["closed_loop"]
+    bare = loop["bare_mj_step"]["us_per_step"]
+    lines = [f"Medians of {report['repeats']} interleaved rounds (spread: the rounds' lowest and highest ratio), "
+             f"{report['duration_s']:g} s of a figure eight per run, on {env['cpu_count']} CPUs ({env['cpu_model']}), "
+             f"Python {env['python']}, mujoco {env['mujoco']}, {env['date_utc'][:10]}:", "",
+             "| per physics step (1 ms; control at 100 Hz) | µs | against a Python loop of `mj_step` |",
+             "|---|---|---|"]
+    labels = {"bare_mj_step": "a Python loop of `mj_step` (the reference)",
+              "c_floor_mj_step_nstep": "`mj_step(m, d, 10)` once a tick (the C floor)",
+              "closed_loop_guarded": "`guarded`, analytic IK", "closed_loop_paper": "`paper`, analytic IK",
+              "closed_loop_guarded_mink": "`guarded`, mink IK",
+              "closed_loop_guarded_recording": "`guarded`, analytic IK, recording an `.rrd`"}
+    for key, label in labels.items():
+        row = loop[key]
+        spread = "" if key == "bare_mj_step" else f" ({row['over_bare_min']:.2f}-{row['over_bare_max']:.2f})"
+        lines.append(f"| {label} | {row['us_per_step']:.2f} | {row['over_bare']:.2f}x{spread} |")
+    lines += ["", "| above the C floor, per control tick | µs | of which the controller's `step` | the runner | "
+              "`finish()` (per run) |", "|---|---|---|---|---|"]
+    for key, controller, *_ in LOOP_CONFIGS:
+        above = loop[key].get("above_c_floor_us_per_tick")
+        if above:
+            lines.append(f"| `{controller}` | {above['total']:.1f} | {above['controller_step']:.1f} | "
+                         f"{above['runner']:.1f} | {above['finish_per_tick']:.1f} "
+                         f"({loop[key]['finish_ms_per_run']:.1f} ms) |")
+    lines += ["", "| target | this run | |", "|---|---|---|"]
+    for t in report["targets"]:
+        value = f"{t['ratio']:.0%}" if t.get("unit") == "share" else f"{t['ratio']:.2f}x"
+        lines.append(f"| {t['target']} | {value} | {'PASS' if t['met'] else '**MISSED**'} |")
+    lines.append(f"\n(bare `mj_step` {bare:.2f} µs a step in this run; it moves by a factor of two between days on "
+                 "this shared machine, the ratios much less.)")
+    return "\n".join(lines) + "\n"
+
+
+def write_readme(report: dict) -> None:
+    """Replace README's speed table (between its markers) with this run's."""
+    text = README.read_text()
+    a, b = text.find(README_BEGIN), text.find(README_END)
+    if a < 0 or b < a:
+        raise SystemExit(f"README.md has no {README_BEGIN.strip()} ... {README_END.strip()} section")
+    README.write_text(text[:a + len(README_BEGIN)] + markdown(report) + text[b:])
 
 
 def write_json(path: Path, report: dict) -> None:
@@ -397,18 +535,19 @@ def write_json(path: Path, report: dict) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--controller", choices=("guarded", "paper"), default="guarded",
-                    help="controller of the closed loop (guarded falls back to paper, with a note, if missing)")
+                    help="controller of the sweep and the profile (the closed loop times guarded and paper)")
     ap.add_argument("--repeats", type=int, default=5, help="runs per number; the median is reported")
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds of each closed-loop run")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON output")
     ap.add_argument("--no-profile", action="store_true", help="skip the cProfile of the closed loop")
+    ap.add_argument("--readme", action="store_true", help="write the speed table into README.md (its markers)")
     args = ap.parse_args(argv)
 
     env = environment()
     notes: list[str] = []
     controller = args.controller
     t0 = time.perf_counter()
-    loop = bench_closed_loop(controller, args.repeats, args.duration, notes)
+    loop = bench_closed_loop(args.repeats, args.duration, notes)
     ik = bench_ik(args.repeats, dt=scenario(1.0).rates.ctrl_dt)
     sweep = bench_sweep(controller, args.repeats, notes)
     profile = [] if args.no_profile else profile_closed_loop(controller, args.duration)
@@ -428,6 +567,9 @@ def main(argv: list[str] | None = None) -> int:
     report["environment"]["load_average_at_end"] = os.getloadavg()[0]
     write_json(args.out, report)
     print(table(report))
+    if args.readme:
+        write_readme(report)
+        print("README.md: the speed table written")
     print(f"\nwrote {args.out} ({report['bench_wall_s']:.0f} s)")
     return 0
 

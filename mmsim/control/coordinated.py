@@ -294,7 +294,9 @@ class CoordinatedController(Controller):
             *q_dot6,
             kin.jacobian_determinant(self.geometry, q), float(sol.singular), limited,
         ) + extra + sol.telemetry
-        self.s_A = min(self.path.s_end, max(0.0, self.s_A + s_A_dot * dt))
+        s_A, s_end = self.s_A + s_A_dot * dt, self.path.s_end
+        s_A = s_A if s_A > 0.0 else 0.0
+        self.s_A = s_A if s_A < s_end else s_end  # min(s_end, max(0, s_A)), the same float
         self.s_B += s_B_dot * dt
         self.x_Bd += x_Bd_dot * dt
         self.y_Bd += y_Bd_dot * dt
@@ -309,9 +311,15 @@ def limit_base(limits, dt: float, v_prev: float, omega_prev: float, v: float, om
                ) -> tuple[float, float, float]:
     """(v_B, omega_B) clipped to the base's speed limits and ramped from the previous command at its
     acceleration limits over dt [s]; the third value is 1.0 when anything was changed."""
-    v_c = max(-limits.v_max, min(limits.v_max, v))
-    w_c = max(-limits.omega_max, min(limits.omega_max, omega))
+    v_c = _clip(v, -limits.v_max, limits.v_max)
+    w_c = _clip(omega, -limits.omega_max, limits.omega_max)
     dv, dw = limits.accel_max * dt, limits.alpha_max * dt
-    v_c = max(v_prev - dv, min(v_prev + dv, v_c))
-    w_c = max(omega_prev - dw, min(omega_prev + dw, w_c))
+    v_c = _clip(v_c, v_prev - dv, v_prev + dv)
+    w_c = _clip(w_c, omega_prev - dw, omega_prev + dw)
     return v_c, w_c, float(v_c != v or w_c != omega)
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    """max(lo, min(hi, x)), the same float in every case (NaN included), without two builtin calls."""
+    m = x if x < hi else hi
+    return m if m > lo else lo

@@ -45,7 +45,8 @@ class SeparationReferenceLaw(PaperReferenceLaw):
         """phi = clip(v_A / v_B0 + (rho_r - R_d) / w, -phi_max, phi_max); v_A_along [m/s], rho_r [m]."""
         gd = self.guard
         phi = v_A_along / self.gains.v_B0 + (rho_r - self.R_d) / gd.phi_width
-        return max(-gd.phi_max, min(gd.phi_max, phi))
+        phi = phi if phi < gd.phi_max else gd.phi_max
+        return phi if phi > -gd.phi_max else -gd.phi_max  # max(-phi_max, min(phi_max, phi)), the same float
 
     def gripper_rate(self, c: Coordination) -> float:
         return self.eq9(max(0.0, c.S_AB), c.rho_A, c.speed_A)

@@ -53,6 +53,14 @@ _SOFT, _HARD = 8, 0  # daqp's constraint senses
 _INF = 1e30
 
 
+def _allowed(vmax: float, room: float, margin: float) -> float:
+    """The rate [rad/s] allowed toward a stop `room` [rad] away: the speed limit vmax beyond the margin,
+    within it vmax times the share of the margin left (0 at the stop or past it)."""
+    if room >= margin:
+        return vmax
+    return vmax * (room if room > 0.0 else 0.0) / margin if margin > 0.0 else 0.0
+
+
 class WorkspaceSafetyFilter(JointStage):
     """The barrier conditions and the joint limits of the module docstring, on the final joint rates."""
 
@@ -86,14 +94,10 @@ class WorkspaceSafetyFilter(JointStage):
 
     def joint_box(self, q) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """(lower, upper) joint rates j1..j3 [rad/s] the speed limits and the stops allow at angles q."""
-        lo, hi = [], []
-        margin = self.margin
-        for i in range(3):
-            vmax = self.q_dot_max[i]
-            up, down = self.q_hi[i] - q[i], q[i] - self.q_lo[i]  # room to each stop [rad]
-            hi.append(vmax if up >= margin else (vmax * max(0.0, up) / margin if margin > 0.0 else 0.0))
-            lo.append(-(vmax if down >= margin else (vmax * max(0.0, down) / margin if margin > 0.0 else 0.0)))
-        return tuple(lo), tuple(hi)
+        margin, (v1, v2, v3), (lo1, lo2, lo3), (hi1, hi2, hi3) = self.margin, self.q_dot_max, self.q_lo, self.q_hi
+        q1, q2, q3 = q[0], q[1], q[2]
+        return ((-_allowed(v1, q1 - lo1, margin), -_allowed(v2, q2 - lo2, margin), -_allowed(v3, q3 - lo3, margin)),
+                (_allowed(v1, hi1 - q1, margin), _allowed(v2, hi2 - q2, margin), _allowed(v3, hi3 - q3, margin)))
 
     def barrier_rows(self, q) -> tuple[float, float, float, float, float, float, float]:
         """(G, shell_lo, shell_hi, cyl_q2, cyl_q3, cyl_lo, P): shell_lo <= G q3_dot <= shell_hi and
