@@ -1,6 +1,6 @@
 """Planted errors in the tool's orientation (docs/orientation.md): the wrist's kinematics and inverse, the
-orientation law, the wrist's limits, the tool task's geometry, the whole pose's IK, the loader's checks and
-the measurement from the simulated tool."""
+orientation law, the wrist's limits, the tool task's geometry, the whole pose's IK, the loader's checks, the
+measurement from the simulated tool, and the tool task turned or mirrored with the world."""
 
 from planted import Plant
 
@@ -8,6 +8,7 @@ _CONTROL = "tests/test_orientation_control.py"
 _TASK = "tests/test_tool_task.py"
 _PATHS = "tests/test_tool_paths.py"
 _WRIST = "tests/test_wrist.py"
+_MOVED = "tests/test_transform_tool.py"
 
 PLANTS = [
     Plant("wrist inverse: q6 with the wrong sign", "mmsim/model/wrist.py",
@@ -66,4 +67,37 @@ PLANTS = [
           'objtype=mujoco.mjtObj.mjOBJ_SITE, objname="gripper")',
           'objtype=mujoco.mjtObj.mjOBJ_SITE, objname="wrist_center")',
           (f"{_TASK}::test_the_errors_are_measured_from_the_simulated_tool_at_the_point_of_the_path_where_it_is",)),
+    # The tool task turned or mirrored (mmsim.scenario.transform, mmsim.paths.transformed).
+    Plant("a moved scenario leaves its tool task where it was", "mmsim/scenario/transform.py",
+          "    if tool is not None:\n        tool_path = transformed_tool_path(tool.path, motion)",
+          "    if False:\n        tool_path = transformed_tool_path(tool.path, motion)",
+          (f"{_MOVED}::test_a_moved_tool_scenario_moves_its_task", f"{_MOVED}::test_a_moved_tool_scenario_builds")),
+    Plant("a moved tool task keeps its orientation", "mmsim/scenario/transform.py",
+          "TransformedOrientation(path.orientation, motion),", "path.orientation,",
+          (f"{_MOVED}::test_a_moved_tool_scenario_moves_its_task", f"{_MOVED}::test_a_moved_tool_scenario_builds")),
+    Plant("a mirrored tool frame keeps its y axis (no S)", "mmsim/paths/transformed.py",
+          "flip = self._det  # S's middle entry", "flip = 1.0  # S's middle entry",
+          (f"{_MOVED}::test_a_transformed_tool_path_is_the_task_moved_with_the_world",
+           f"{_MOVED}::test_a_mirrored_tool_scenario_tracks_its_task_as_the_original")),
+    Plant("a mirrored tool frame's rates turned as plain vectors", "mmsim/paths/transformed.py",
+          "k = self._det\n", "k = 1.0\n",
+          (f"{_MOVED}::test_a_transformed_tool_path_is_the_task_moved_with_the_world",)),
+    Plant("a moved orientation handed the moved path's rows", "mmsim/paths/transformed.py",
+          "        if self.uses_path:  # Q^T (x, y)", "        if False:  # Q^T (x, y)",
+          (f"{_MOVED}::test_a_transformed_tool_path_is_the_task_moved_with_the_world",)),
+    Plant("a mirrored tool offset unflipped", "mmsim/scenario/transform.py",
+          "(ox, flip * oy, oz))", "(ox, oy, oz))",
+          (f"{_MOVED}::test_a_transformed_tool_path_is_the_task_moved_with_the_world",)),
+    Plant("a transformed path's third derivative unturned", "mmsim/paths/transformed.py",
+          "return np.array((q00 * x + q01 * y, q10 * x + q11 * y, z))", "return np.array((x, y, z))",
+          (f"{_MOVED}::test_a_transformed_paths_third_derivative_is_the_turned_one",
+           f"{_MOVED}::test_a_transformed_tool_path_is_the_task_moved_with_the_world")),
+    Plant("a mirrored tool start keeps j4 to j6", "mmsim/scenario/transform.py",
+          "            q = mirrored_tool_arm_q(g, yaw, arm_q, motion)\n",
+          "            q = mirrored_tool_arm_q(g, yaw, arm_q, motion)[:3] + q[3:]\n",
+          (f"{_MOVED}::test_a_mirrored_tool_start_puts_the_tool_at_its_mirror_image",
+           f"{_MOVED}::test_a_mirrored_tool_scenario_tracks_its_task_as_the_original")),
+    Plant("a mirrored tool start takes the farther wrist solution", "mmsim/scenario/transform.py",
+          "if best is None or dist < best[0]:", "if best is None or dist > best[0]:",
+          (f"{_MOVED}::test_the_mirrored_wrist_takes_the_solution_within_the_limits",)),
 ]
