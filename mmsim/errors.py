@@ -14,9 +14,23 @@ EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM, after the recording and the summary
 
 
 class MmsimError(Exception):
-    """Base of mmsim's own errors; on its own, bad input (exit status 2)."""
+    """Base of mmsim's own errors; on its own, bad input (exit status 2).
+
+    Every one pickles with its message and attributes, so that it crosses from a worker process to the parent
+    as itself (`mmsim.parallel`): unpickling rebuilds it without calling `__init__`, whose arguments (a
+    ScenarioError's path, field and message) are not the formatted message that `args` holds, and restores its
+    attributes. A subclass needs nothing more for it.
+    """
 
     exit_status = EXIT_BAD_INPUT
+
+    def __reduce__(self):
+        return _rebuild, (type(self), self.args), self.__dict__
+
+
+def _rebuild(cls: type[MmsimError], args: tuple) -> MmsimError:
+    """An error of class cls with the exception arguments args (its message), without its `__init__`."""
+    return cls.__new__(cls, *args)
 
 
 class ModelError(MmsimError):

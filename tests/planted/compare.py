@@ -1,6 +1,6 @@
 """Planted errors in `mmsim compare` (the rows, their order, the tables, the exit status, the checks before
-running, the shared worker pool) and in the whole-body mink baseline (its constraint rows, the unicycle,
-the band, the speed law)."""
+running, the shared worker pool and the errors that cross it) and in the whole-body mink baseline (its
+constraint rows, the unicycle, the band, the speed law)."""
 
 from planted import Plant
 
@@ -55,4 +55,7 @@ PLANTS = [
     Plant("the pool's results stored in the order they finish", "mmsim/parallel.py",
           "results[futures[future]] = future.result()", "results[done] = future.result()",
           (f"{CMP_TESTS}::test_run_parallel_gives_the_results_in_the_tasks_order",)),
+    Plant("mmsim's errors pickle through their __init__", "mmsim/errors.py",
+          "return _rebuild, (type(self), self.args), self.__dict__", "return super().__reduce__()",
+          ("tests/test_errors.py",)),
 ]
