@@ -20,6 +20,7 @@ from mmsim.scenario.loader import load_scenario, parse_scenario, read_scenario
 from mmsim.cli.sweep_command import TABLE_ALL, WORST_SHOWN, format_table
 from mmsim.output.verdict import Verdict
 from mmsim.scenario.parameters import SWEPT
+from mmsim.sim.runner import Runner
 from mmsim.sweep import Trial, aggregate, apply_trial, draw_trials, run_trials
 
 from conftest import SEED
@@ -629,3 +630,25 @@ def test_gamma_sets_the_paper_controllers_lag_and_with_it_the_margin():
     assert slow["max_rho_B_m"] == pytest.approx(lag(1.0), rel=0.05)  # 0.165 m
     assert fast["max_rho_B_m"] == pytest.approx(lag(4.0), rel=0.10)  # 0.042 m (the transient adds a little)
     assert slow["min_margin_m"] < fast["min_margin_m"] - 0.05 and slow["violations"] == fast["violations"] == 0
+
+
+@pytest.mark.parametrize("name", ["table_wipe", "roll_keyframes"])
+def test_a_tool_tasks_path_scale_scales_the_tool_points_path_for_the_coordination_and_the_orientation_alike(name):
+    """With a tool task, path_scale scales the tool point's path about its start (the orientation kept, or
+    following the scaled path); the scenario's path and the task's path are the one new wrist path."""
+    from mmsim.scenario.parameters import with_parameters
+
+    sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+    scaled = with_parameters(sc, {"path_scale": 1.2})
+    assert scaled.path is scaled.tool.path  # one path for the coordination and the orientation law
+    tool0, tool1 = sc.tool.path.tool, scaled.tool.path.tool
+    start = np.array(tool0.position(0.0))
+    for s in np.linspace(0.0, tool0.s_end, 7):
+        p0, p1 = np.array(tool0.position(s)), np.array(tool1.position(s))
+        assert p1 == pytest.approx(np.r_[start[:2] + 1.2 * (p0 - start)[:2], p0[2]], abs=1e-12)
+        R = scaled.tool.path.rotation(s)
+        wrist = np.array(scaled.path.position(s))
+        assert wrist == pytest.approx(p1 - R @ np.array(scaled.tool.path.offset), abs=1e-12)
+    assert np.allclose(scaled.tool.path.tool.third_derivative(1.0),
+                       np.array(tool0.third_derivative(1.0)) * (1.2, 1.2, 1.0))
+    Runner(scaled, controller="guarded").run(0.5)  # accepted and runs

@@ -40,3 +40,7 @@ class Scaled(Path):
         out[1, 1] *= k
         out[2, 0] *= k
         out[2, 1] *= k
+
+    def third_derivative(self, s: float) -> np.ndarray:
+        x, y, z = self.path.third_derivative(s).tolist()
+        return np.array((self.factor * x, self.factor * y, z))

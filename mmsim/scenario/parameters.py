@@ -13,6 +13,7 @@ import math
 from collections.abc import Mapping
 
 from mmsim.paths import Scaled
+from mmsim.paths.tool import ToolPath
 from mmsim.scenario.toml_table import Table
 from mmsim.scenario.types import Scenario
 
@@ -65,7 +66,9 @@ def with_parameters(scenario: Scenario, values: Mapping[str, float]) -> Scenario
     R_center or R_width alone keeps the file's other one. ctrl_dt [s] is taken as given (a whole multiple of
     sim_dt when drawn), and log_dt rises to it where it would be shorter (a sweep records nothing).
     path_scale scales the path about its start, horizontally (`mmsim.paths.Scaled`); the start state, the
-    obstacles and the heights stay as they are.
+    obstacles and the heights stay as they are. With a tool task it is the tool point's path that is scaled
+    (its orientation then follows the scaled path where it follows the path at all), and the wrist centre's
+    path is the new task's, for the coordination and the orientation law alike.
     """
     unknown = set(values) - set(SWEPT)
     if unknown:
@@ -80,5 +83,12 @@ def with_parameters(scenario: Scenario, values: Mapping[str, float]) -> Scenario
     if "ctrl_dt" in values:
         dt = values["ctrl_dt"]
         rates = dataclasses.replace(rates, ctrl_dt=dt, log_dt=max(rates.log_dt, dt))
-    path = scenario.path if "path_scale" not in values else Scaled(scenario.path, values["path_scale"])
-    return dataclasses.replace(scenario, gains=dataclasses.replace(g, **gains), rates=rates, path=path)
+    path, tool = scenario.path, scenario.tool
+    if "path_scale" in values:
+        if tool is None:
+            path = Scaled(path, values["path_scale"])
+        else:
+            tp = tool.path
+            path = ToolPath(Scaled(tp.tool, values["path_scale"]), tp.orientation, tp.offset)
+            tool = dataclasses.replace(tool, path=path)
+    return dataclasses.replace(scenario, gains=dataclasses.replace(g, **gains), rates=rates, path=path, tool=tool)
