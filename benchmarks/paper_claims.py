@@ -54,13 +54,19 @@ def frames_job(job: tuple[str, str, str]) -> dict:
     from mmsim.scenario.transform import PlanarMotion, transform_scenario
     from mmsim.sim.runner import Runner
 
+    from mmsim.errors import ScenarioError
+
     name, controller, motion = job
     sc = _scenario(name)
-    if MOTIONS[motion] is not None:
-        deg, mirror = MOTIONS[motion]
-        sc = transform_scenario(sc, PlanarMotion(math.radians(deg), mirror))
-    return {"scenario": name, "controller": controller, "motion": motion,
-            **_outcome(Runner(sc, controller=controller).run())}
+    row = {"scenario": name, "controller": controller, "motion": motion}
+    try:
+        if MOTIONS[motion] is not None:
+            deg, mirror = MOTIONS[motion]
+            sc = transform_scenario(sc, PlanarMotion(math.radians(deg), mirror))
+        runner = Runner(sc, controller=controller)
+    except ScenarioError as err:  # the moved task is one the robot cannot do (the chiral arm, mirrored)
+        return {**row, "status": "refused", "reason": f"{err.field}: {err.message}"}
+    return {**row, **_outcome(runner.run())}
 
 
 def band_job(job: tuple[str, str, float | None]) -> dict:
@@ -122,6 +128,8 @@ def jump_job(job: tuple[str, str]) -> dict:
 
 
 def cell(r: dict) -> str:
+    if r["status"] == "refused":
+        return f"refused ({r['reason'].split(':')[0]})"
     if r["status"] == "ok":
         return f"ok, {r['min_margin_mm']:.0f} mm"
     if r["status"] == "violated":
