@@ -37,7 +37,7 @@ PURE = ("mmsim.model.spec", "mmsim.model.kinematics", "mmsim.model.workspace", "
         "mmsim.control.wrist_law", "mmsim.control.orientation")
 # The tests that need no simulator: they must pass with MuJoCo unimportable.
 PURE_TESTS = ("tests/test_paths.py", "tests/test_coordination.py", "tests/test_controller.py",
-              "tests/test_tool_paths.py")
+              "tests/test_tool_paths.py", "tests/test_path_error.py")
 BLOCK_MUJOCO = "import sys; sys.modules['mujoco'] = None; sys.modules['mink'] = None; "
 SIMULATOR_IMPORTS = ("mujoco", "mink")
 
