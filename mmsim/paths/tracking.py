@@ -53,7 +53,7 @@ class _Blocks(NamedTuple):
     blocks: np.ndarray  # (n_super _SUPER,) the block indices of superblock i at i _SUPER + j
     centre: np.ndarray  # (3, n_super, _SUPER) the balls of its blocks: centres (by coordinate), radii
     radius: np.ndarray  # (n_super, _SUPER) (-inf: padding)
-    extent: float  # [m] the largest distance of a sample from the origin
+    extent: float  # [m] no sample is farther from the origin
 
     @classmethod
     def of(cls, points: np.ndarray) -> _Blocks:
@@ -64,22 +64,29 @@ class _Blocks(NamedTuple):
         m = a.shape[0]
         n_blocks = -(-m // _BLOCK)
         seg = np.minimum(np.arange(n_blocks * _BLOCK), m - 1).reshape(n_blocks, _BLOCK)
-        centre, radius = _balls(np.concatenate([a[seg], (a + ab)[seg]], axis=1))
         n_super = -(-n_blocks // _SUPER)
         blocks = np.minimum(np.arange(n_super * _SUPER), n_blocks - 1).reshape(n_super, _SUPER)
         padding = (np.arange(n_super * _SUPER) >= n_blocks).reshape(n_super, _SUPER)
-        in_super = seg[blocks].reshape(n_super, -1)
-        super_centre, super_radius = _balls(np.concatenate([a[in_super], (a + ab)[in_super]], axis=1))
-        return cls(origin, a[seg], ab[seg], ab2[seg], np.ascontiguousarray(super_centre.T[:, :, None]),
-                   super_radius[:, None], blocks.ravel(), np.ascontiguousarray(centre[blocks].transpose(2, 0, 1)),
-                   np.where(padding, -np.inf, radius[blocks]), float(np.max(np.linalg.norm(points - origin, axis=1))))
+        ends = np.concatenate([a[:, None, :], (a + ab)[:, None, :]], axis=1)  # (m, 2, 3)
+        centre, radius = _balls(np.take(ends, seg, axis=0).reshape(n_blocks, 2 * _BLOCK, 3))
+        in_super = np.take(seg, blocks, axis=0).reshape(n_super, -1)
+        super_centre, super_radius = _balls(np.take(ends, in_super, axis=0).reshape(n_super, -1, 3))
+        return cls(origin, np.take(a, seg, axis=0), np.take(ab, seg, axis=0), np.take(ab2, seg),
+                   np.ascontiguousarray(super_centre.T[:, :, None]), super_radius[:, None], blocks.ravel(),
+                   np.ascontiguousarray(np.take(centre, blocks, axis=0).transpose(2, 0, 1)),
+                   np.where(padding, -np.inf, np.take(radius, blocks)),
+                   float(np.max(np.sqrt(np.einsum("ij,ij->i", super_centre, super_centre)) + super_radius)))
 
 
 def _balls(ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A ball (centres (k, 3), radii (k,)) around each of k sets of segment ends (k, j, 3): it holds them,
-    so it holds the segments between them."""
-    centre = 0.5 * (ends.min(axis=1) + ends.max(axis=1))
-    return centre, np.sqrt(np.max(np.sum((ends - centre[:, None, :]) ** 2, axis=2), axis=1))
+    so it holds the segments between them. (By coordinate: reductions over the middle of (k, j, 3) cost
+    far more than over the last axis.)"""
+    e = np.ascontiguousarray(ends.transpose(2, 0, 1))  # (3, k, j)
+    centre = 0.5 * (e.min(axis=2) + e.max(axis=2))  # (3, k)
+    e -= centre[:, :, None]
+    e *= e
+    return np.ascontiguousarray(centre.T), np.sqrt((e[0] + e[1] + e[2]).max(axis=1))
 
 
 class PathSamples:
