@@ -249,6 +249,21 @@ def test_process_pool_gives_the_in_process_rows(base_stuck, sweep_rows):
     assert _without_wall_time(rows) == _without_wall_time(sweep_rows[:6])
 
 
+def test_trials_that_move_an_obstacles_window_share_one_compiled_scene():
+    """The cart's window is shifted and stretched trial by trial; the scene it is compiled into is the same."""
+    from mmsim.sim.assembly import _compiled_scene
+
+    text = (ROOT / "scenarios" / "obstacle_stuck.toml").read_text() + \
+        "\n[sweep]\ndisturbance_shift = 2.0\ndisturbance_duration_scale = [0.5, 1.5]\n"
+    sc = parse_scenario(text, "obstacle_sweep.toml")
+    trials = draw_trials(sc, 3, SEED)
+    assert len({apply_trial(sc, t).obstacles for t in trials}) == 3  # three windows
+    _compiled_scene.cache_clear()
+    rows = run_trials(sc, trials, duration=0.5, workers=1)
+    assert [r["verdict"]["status"] for r in rows] == ["incomplete"] * 3  # all three ran
+    assert _compiled_scene.cache_info().misses == 1
+
+
 @pytest.fixture(scope="module")
 def ray():
     """Ray, or a skip when it is not importable (before the sweep fixture runs, in this scope's order)."""

@@ -17,7 +17,9 @@ recording are still written).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
+import math
 from typing import NamedTuple
 
 import mujoco
@@ -57,8 +59,10 @@ def assemble(scenario: Scenario, controller="guarded", ik: str = "analytic") -> 
     name = controller_name(controller)
     shipped = shipped_robot()  # the robot the loader checks against: its constants are this scene's
     ensure_checked(scenario, shipped)
-    # The run changes its copy (timestep, timed obstacles).
-    model = copy.copy(_compiled_scene(scenario.obstacles, scenario.rates.steps_per_tick, scenario.tool is not None))
+    # The run changes its copy (timestep, timed obstacles). An obstacle's window is the run's business, not the
+    # compiled scene's: trials that only shift or stretch the windows share one compile.
+    boxes = tuple(dataclasses.replace(ob, start=0.0, end=math.inf) for ob in scenario.obstacles)
+    model = copy.copy(_compiled_scene(boxes, scenario.rates.steps_per_tick, scenario.tool is not None))
     model.opt.timestep = scenario.rates.sim_dt
     robot = Robot.from_model(model)
     data = mujoco.MjData(model)
@@ -74,8 +78,9 @@ def assemble(scenario: Scenario, controller="guarded", ik: str = "analytic") -> 
 
 @functools.lru_cache(maxsize=8)
 def _compiled_scene(obstacles: tuple[Obstacle, ...], steps_per_tick: int, tool_frame: bool) -> mujoco.MjModel:
-    """The scene with these obstacles and the sensors sampled at every physics step of a control period
-    (`mmsim.model.robot.sample_every_step`), compiled once per process (a compile costs ten times a copy)."""
+    """The scene with these obstacles (their windows set aside: every box is compiled in) and the sensors
+    sampled at every physics step of a control period (`mmsim.model.robot.sample_every_step`), compiled once
+    per process (a compile costs ten times a copy)."""
     def edit(spec: mujoco.MjSpec) -> None:
         add_obstacles(spec, obstacles)
         sample_every_step(spec, steps_per_tick, tool_frame)
