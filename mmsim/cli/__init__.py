@@ -79,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--trials", type=trial_count, required=True, metavar="N",
                        help=f"number of trials (at most {MAX_TRIALS:,})")
     sweep.add_argument("--workers", type=positive_int, metavar="K",
-                       help="worker processes (default: the number of CPUs)")
+                       help="processes that run trials, this one included (default: the number of CPUs)")
     sweep.add_argument("--seed", type=seed_number, default=0, metavar="S", help="seed of the trial draws (default 0)")
     sweep.add_argument("--out", metavar="TRIALS.json", help="per-trial table as JSON (default: print only)")
     sweep.add_argument("--plot", metavar="OUT.png|.pdf|.svg", help="draw the distribution of the trials' minimum "

@@ -36,7 +36,8 @@ def add_compare_parser(sub) -> None:
                    help="the arm's IK in every run, as for `mmsim run` (default analytic)")
     p.add_argument("--duration", type=positive_float, metavar="S",
                    help="simulated seconds of every run (default: each scenario's duration)")
-    p.add_argument("--workers", type=positive_int, metavar="K", help="worker processes (default: the number of CPUs)")
+    p.add_argument("--workers", type=positive_int, metavar="K",
+                   help="processes that run the runs, this one included (default: the number of CPUs)")
     p.add_argument("--out", metavar="TABLE.md|.csv|.json",
                    help="write the table; the extension decides the format (JSON holds every run's series too)")
     p.add_argument("--plot", metavar="OUT.png|.pdf|.svg",
