@@ -2,6 +2,7 @@
 
     python benchmarks/bench.py [--controller guarded|paper] [--repeats 5] [--out benchmarks/results/bench.json]
     python benchmarks/bench.py --readme       # and write README's speed table from this run
+    python benchmarks/bench.py --sweep-500 [N]    # also N runs of the 500-trial base_stuck sweep (4 min each)
 
 Prints a table and writes JSON. Every number is the median of `--repeats` runs in this one process (the
 sweep's workers are child processes). See benchmarks/README.md for what each number means and the targets.
@@ -20,6 +21,7 @@ import os
 import platform
 import pstats
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -44,11 +46,14 @@ TARGET_GUARDED_OVER_PHYSICS = 1.3  # guarded closed loop, analytic IK, no record
 TARGET_PAPER_OVER_PHYSICS = 1.2  # a Python loop of mj_step on the same model; paper's at most this
 TARGET_RECORDING_SHARE = 0.3  # recording an .rrd at most this share of the recorded run's wall time
 TARGET_MINK_OVER_ANALYTIC = 20.0  # the analytic inverse at least this many times faster than mink
-TARGET_SWEEP_SPEEDUP_2 = 1.8  # 2 workers at least this many times the throughput of 1
+TARGET_SWEEP_SPEEDUP_2 = 1.85  # 2 workers at least this many times the throughput of 1
+TARGET_SWEEP_OVER_PHYSICS = 1.5  # the 500-trial base_stuck sweep: at most this many times its bare physics
 IK_STATES = 2000  # states per timing of the IK paths
 REGULAR_M = 0.05  # the IK states are this far from both singularities [m]
 SWEEP_TRIALS = 24  # whole-scenario trials, so the pool start-up (about 0.3 s) weighs as in real use
 SWEEP_TRIAL_S = 30.0  # simulated duration of one sweep trial [s]; shipped scenarios run 30-60 s
+SWEEP_500 = ("base_stuck", 500, 2)  # the long sweep against bare physics: scenario, trials, workers
+BARE_STEPS = 50_000  # physics steps of one timing of the bare loop on the long sweep's model
 PROFILE_TOP = 15
 LOOP_CONFIGS = (  # (row, controller, IK, recording an .rrd)
     ("closed_loop_guarded", "guarded", "analytic", False),
@@ -346,34 +351,62 @@ def _local_pool_wall(trials: list[tuple[str, int, float]], workers: int) -> floa
         return time.perf_counter() - t0
 
 
+def _checkout_env() -> dict[str, str]:
+    """The environment of a child process that must run this checkout's mmsim, its worker processes too (a
+    forkserver imports from its own path, not from the sys.path of the process that started it)."""
+    paths = [str(REPO)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    return dict(os.environ, PYTHONPATH=os.pathsep.join(paths))
+
+
+# Times mmsim.sweep.run_trials in a process of its own, as `mmsim sweep` does: nothing warm (no forkserver,
+# no compiled scene); the clock starts after the imports, which cost 1 and 2 workers alike.
+_FRESH_SWEEP = """
+import json, sys, time
+sys.path.insert(0, {benchmarks!r})
+import bench
+from mmsim.sweep import draw_trials, run_trials
+sc = bench.scenario(bench.SWEEP_TRIAL_S)
+trials = draw_trials(sc, bench.SWEEP_TRIALS, seed=0)
+t0 = time.perf_counter()
+run_trials(sc, trials, controller={controller!r}, duration=bench.SWEEP_TRIAL_S, workers={workers})
+print(json.dumps(time.perf_counter() - t0))
+"""
+
+
+def _fresh_run_trials_wall(controller: str, workers: int) -> float:
+    code = _FRESH_SWEEP.format(benchmarks=str(REPO / "benchmarks"), controller=controller, workers=workers)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=_checkout_env(), cwd=REPO)
+    if proc.returncode != 0:
+        raise RuntimeError(f"the timed sweep failed: {proc.stderr.strip()[-2000:]}")
+    return float(json.loads(proc.stdout.strip().splitlines()[-1]))
+
+
 def _sweep_rows(walls: dict[int, list[float]]) -> dict:
     rows: dict = {}
     for workers in (1, 2):
         wall = statistics.median(walls[workers])
         rows[f"workers_{workers}"] = {"wall_s": wall, "trials_per_s": SWEEP_TRIALS / wall,
                                       "runs_wall_s": walls[workers]}
-    rows["speedup_2_over_1"] = statistics.median(a / b for a, b in zip(walls[1], walls[2]))
+    ratios = [a / b for a, b in zip(walls[1], walls[2])]
+    rows["speedup_2_over_1"] = statistics.median(ratios)
+    rows["runs_speedup_2_over_1"] = ratios
     return rows
 
 
-def bench_sweep(controller: str, repeats: int, notes: list[str]) -> dict:
+def bench_sweep(controller: str, repeats: int, notes: list[str], long_runs: int = 0) -> dict:
     """Trials per second at 1 and 2 workers; rounds alternate 1 and 2 so a change in load hits both alike.
 
-    With `mmsim.sweep.run_trials` the clock covers the whole call, pool start included (what a user of
-    `mmsim sweep` waits for); the local warm pool is timed as well, as the scaling without the start-up.
+    `mmsim.sweep.run_trials` is timed in a fresh process each time, the whole call (the pool's start
+    included: what a user of `mmsim sweep` waits for); the local warm pool is timed as well, as the scaling
+    without the start-up. long_runs: runs of the 500-trial base_stuck sweep against bare physics (0: none).
     """
     local_trials = [(controller, seed, SWEEP_TRIAL_S) for seed in range(SWEEP_TRIALS)]
-    from mmsim.sweep import draw_trials, run_trials
 
     result: dict = {"trials": SWEEP_TRIALS, "trial_sim_s": SWEEP_TRIAL_S}
-    sc = scenario(SWEEP_TRIAL_S)
-    trials = draw_trials(sc, SWEEP_TRIALS, seed=0)
     walls: dict[int, list[float]] = {1: [], 2: []}
-    for _ in range(repeats):
-        for workers in (1, 2):
-            t0 = time.perf_counter()
-            run_trials(sc, trials, controller=controller, duration=SWEEP_TRIAL_S, workers=workers)
-            walls[workers].append(time.perf_counter() - t0)
+    for k in range(repeats):
+        for workers in ((1, 2) if k % 2 == 0 else (2, 1)):
+            walls[workers].append(_fresh_run_trials_wall(controller, workers))
     result["run_trials"] = _sweep_rows(walls)
     walls = {1: [], 2: []}
     for _ in range(repeats):
@@ -381,9 +414,68 @@ def bench_sweep(controller: str, repeats: int, notes: list[str]) -> dict:
             walls[workers].append(_local_pool_wall(local_trials, workers))
     result["local_pool"] = _sweep_rows(walls)
     result["via"] = "mmsim.sweep.run_trials"
-    # The target is judged on what `mmsim sweep` does when it exists.
+    # The target is judged on what `mmsim sweep` does.
     result["speedup_2_over_1"] = result["run_trials"]["speedup_2_over_1"]
+    if long_runs:
+        result["long_sweep"] = bench_long_sweep(controller, long_runs)
+    else:
+        notes.append(f"the {SWEEP_500[1]}-trial {SWEEP_500[0]} sweep against bare physics was not run "
+                     "(--sweep-500: about 4 minutes a run)")
     return result
+
+
+def _bare_us(model: mujoco.MjModel, times: int) -> list[float]:
+    return [1e6 * bare_physics(model, BARE_STEPS) / BARE_STEPS for _ in range(times)]
+
+
+def bench_long_sweep(controller: str, runs: int) -> dict:
+    """`mmsim sweep scenarios/base_stuck.toml --trials 500 --workers 2` against its bare physics.
+
+    The bare physics of the sweep: the mj_step calls its trials took (sum over trials of their simulated
+    time over sim_dt) times the cost of one call in a bare Python mj_step loop on the same model (the
+    median of timings in this process before and after each run), divided by the workers. The sweep's wall
+    is the whole command's (interpreter start to exit). Also: the closed loop's own cost per step inside the
+    workers (the rows' `wall_time_s`, so both workers computing at once), and how much of the workers' time
+    the rows account for (the rest is the pool's start, each trial's setup and the tail).
+    """
+    from mmsim.scenario.loader import load_scenario
+
+    name, n_trials, workers = SWEEP_500
+    path = REPO / "scenarios" / f"{name}.toml"
+    sc = load_scenario(path)
+    model = Runner(sc, controller=controller).parts.model
+    bare_physics(model, BARE_STEPS)  # warm-up
+    runs_out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "trials.json"
+        for _ in range(runs):
+            before = _bare_us(model, 3)
+            cmd = [sys.executable, "-m", "mmsim", "sweep", str(path), "--trials", str(n_trials), "--workers",
+                   str(workers), "--controller", controller, "--out", str(out)]
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True, env=_checkout_env(), cwd=REPO)
+            wall = time.perf_counter() - t0
+            after = _bare_us(model, 3)
+            if not out.exists():
+                raise RuntimeError(f"the {name} sweep wrote nothing: {proc.stderr.strip()[-2000:]}")
+            table = json.loads(out.read_text())
+            out.unlink()
+            rows = table["trials"]
+            if table["interrupted"] or len(rows) != n_trials:
+                raise RuntimeError(f"the {name} sweep did not run to the end: {proc.stderr.strip()[-2000:]}")
+            steps = sum(round(r["sim_time_s"] / sc.rates.sim_dt) for r in rows)
+            bare_us = statistics.median(before + after)
+            bare_s = steps * bare_us * 1e-6 / workers
+            in_rows = sum(r["wall_time_s"] for r in rows)
+            runs_out.append({"wall_s": wall, "sweep_wall_s": table["wall_time_s"], "exit_status": proc.returncode,
+                             "steps": steps, "bare_us_per_step": bare_us, "bare_runs_us": before + after,
+                             "bare_physics_s": bare_s, "over_bare": wall / bare_s,
+                             "loop_over_bare": in_rows / (steps * bare_us * 1e-6),
+                             "rows_share_of_workers": in_rows / (workers * wall)})
+    keys = ("over_bare", "wall_s", "bare_physics_s", "bare_us_per_step", "loop_over_bare", "rows_share_of_workers")
+    summary = {key: statistics.median(r[key] for r in runs_out) for key in keys}
+    return {"scenario": name, "trials": n_trials, "workers": workers, "controller": controller,
+            **summary, "steps": runs_out[0]["steps"], "runs": runs_out}
 
 
 # --------------------------------------------------------------------------------------------------
@@ -425,7 +517,10 @@ def targets(loop: dict, ik: dict, sweep: dict) -> list[dict]:
          "ratio": ik["mink_over_analytic"], "met": ik["mink_over_analytic"] >= TARGET_MINK_OVER_ANALYTIC},
         {"target": f"sweep ({sweep['via']}) on 2 workers >= {TARGET_SWEEP_SPEEDUP_2:g}x one worker",
          "ratio": sweep["speedup_2_over_1"], "met": sweep["speedup_2_over_1"] >= TARGET_SWEEP_SPEEDUP_2},
-    ]
+    ] + ([{"target": f"{long['trials']}-trial {long['scenario']} sweep on {long['workers']} workers <= "
+                     f"{TARGET_SWEEP_OVER_PHYSICS:g}x its bare physics",
+           "ratio": long["over_bare"], "met": long["over_bare"] <= TARGET_SWEEP_OVER_PHYSICS}]
+         if (long := sweep.get("long_sweep")) else [])
 
 
 def table(report: dict) -> str:
@@ -463,6 +558,11 @@ def table(report: dict) -> str:
             ratio = f"{sweep[how]['speedup_2_over_1']:>9.2f}x" if w == 2 else ""
             label = f"sweep {how}, {w} worker(s), {sweep['trials']} trials"
             lines.append(f"{label:<44}{row['trials_per_s']:>12.2f}  {'trials/s':<10}{ratio}")
+    if long := sweep.get("long_sweep"):
+        label = f"sweep {long['scenario']}, {long['trials']} trials, {long['workers']} workers"
+        lines.append(f"{label:<44}{long['wall_s']:>12.1f}  {'s':<10}{long['over_bare']:>9.2f}x")
+        lines.append(f"{'  its bare physics (steps x bare / workers)':<44}{long['bare_physics_s']:>12.1f}  {'s':<10}")
+        lines.append(f"{'  its closed loop in the workers':<44}{'':>12}  {'':<10}{long['loop_over_bare']:>9.2f}x")
     lines += ["", "targets:"]
     for t in report["targets"]:
         value = f"{t['ratio']:.0%}" if t.get("unit") == "share" else f"{t['ratio']:.2f}x"
@@ -511,8 +611,10 @@ def markdown(report: dict) -> str:
     for t in report["targets"]:
         value = f"{t['ratio']:.0%}" if t.get("unit") == "share" else f"{t['ratio']:.2f}x"
         lines.append(f"| {t['target']} | {value} | {'PASS' if t['met'] else '**MISSED**'} |")
-    lines.append(f"\n(bare `mj_step` {bare:.2f} µs a step in this run; it moves by a factor of two between days on "
-                 "this shared machine, the ratios much less.)")
+    lines.append(f"\n(bare `mj_step` {bare:.2f} µs a step in this run, one-minute load average "
+                 f"{env['load_average_at_start']:.1f} at the start and {env.get('load_average_at_end', math.nan):.1f} "
+                 "at the end: on this shared 2-CPU machine the bare step moves by a factor of two between days and "
+                 "the ratios by about ±0.2 between rounds; a sweep's scaling needs both CPUs idle.)")
     return "\n".join(lines) + "\n"
 
 
@@ -541,6 +643,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON output")
     ap.add_argument("--no-profile", action="store_true", help="skip the cProfile of the closed loop")
     ap.add_argument("--readme", action="store_true", help="write the speed table into README.md (its markers)")
+    ap.add_argument("--sweep-500", type=int, nargs="?", const=1, default=0, metavar="N",
+                    help="also N runs (default 1) of the 500-trial base_stuck sweep against bare physics")
     args = ap.parse_args(argv)
 
     env = environment()
@@ -549,7 +653,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     loop = bench_closed_loop(args.repeats, args.duration, notes)
     ik = bench_ik(args.repeats, dt=scenario(1.0).rates.ctrl_dt)
-    sweep = bench_sweep(controller, args.repeats, notes)
+    sweep = bench_sweep(controller, args.repeats, notes, long_runs=args.sweep_500)
     profile = [] if args.no_profile else profile_closed_loop(controller, args.duration)
     report = {
         "environment": env,
