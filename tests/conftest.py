@@ -9,6 +9,7 @@ the `arm` fixture) run without it (tests/test_layers.py checks).
 from __future__ import annotations
 
 import os
+import signal
 
 import numpy as np
 import pytest
@@ -16,6 +17,14 @@ import pytest
 from support import PUMA
 
 SEED = int(os.environ.get("MMSIM_TEST_SEED", "0"))
+
+
+def pytest_configure(config):
+    """The tests that stop a subprocess with SIGINT need it to arrive. A shell without job control starts a
+    background job with SIGINT ignored, and an ignored signal stays ignored across exec: give this process
+    Python's handler back, so that the subprocesses it starts get the default disposition."""
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")

@@ -2,6 +2,7 @@
 as it was before the closed loop was made faster, so that a faster loop can be held to the same results.
 
     python tests/reference_runs.py --write       # store them (only for a change of behaviour on purpose)
+    python tests/reference_runs.py --write --controller NAME   # store again one controller's pairs only
     python tests/reference_runs.py --check       # every pair at full length, against tests/data (slow)
 
 A fingerprint of a run is its verdict, its summary's numbers (wall times left out), a SHA-256 of each array
@@ -131,6 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--write", action="store_true", help="store the short runs' and the full runs' fingerprints")
     ap.add_argument("--check", action="store_true", help="every pair at full length against the stored values")
+    ap.add_argument("--controller", choices=CONTROLLERS, help="with --write: store again only this controller's "
+                    "pairs (its behaviour changed on purpose), keeping the others' stored values")
     ap.add_argument("--tolerant", action="store_true", help="with --check: pass a full run whose bits differ but "
                     "whose verdict and summary's numbers agree")
     args = ap.parse_args(argv)
@@ -138,6 +141,12 @@ def main(argv: list[str] | None = None) -> int:
     pairs = [(s, c) for s in scenario_names() for c in CONTROLLERS]
     if args.write:
         data = {"short_s": SHORT_S, "environment": environment(), "short": {}, "full": {}}
+        if args.controller:
+            data = load()
+            if data["environment"] != environment():
+                print(f"stored with {data['environment']}, here {environment()}: store them all", file=sys.stderr)
+                return 2
+            pairs = [(s, c) for s, c in pairs if c == args.controller]
         for s, c in pairs:
             data["short"][f"{s}/{c}"] = fingerprint(run(s, c, SHORT_S))
             data["full"][f"{s}/{c}"] = fingerprint(run(s, c, None), decimated=False)  # digests and numbers

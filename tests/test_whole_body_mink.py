@@ -134,6 +134,24 @@ def test_the_command_is_the_solved_motion_with_nothing_lateral(robot):
     assert wrist_velocity @ np.array([-s, c, 0.0]) > 0.1 * g.v_A0  # the wrist does move sideways
 
 
+def test_a_solution_past_the_window_by_the_solvers_tolerance_is_commanded_at_its_edge(robot):
+    """The QP meets its rows only to the solver's tolerance (daqp 0.8 overshot v_max by 0.17 %): velocities
+    just past the window give a command on its edge, and velocities inside it are passed through."""
+    obs = observe((0.0, 0.0, 0.5), HOME_Q)
+    ctl = WholeBodyMinkController(make_setup(robot, Line((0.85, -0.15, 0.95), (3.85, -0.15, 0.95))))
+    ctl.reset(obs)
+    lim, dt, rb = robot.limits, ctl.dt, robot
+    v = np.zeros(robot.model.nv)
+    for previous, v_B, omega_B, want in (((lim.v_max, lim.omega_max), 1.0017 * lim.v_max, 1.0017 * lim.omega_max,
+                                          (lim.v_max, lim.omega_max)),
+                                         ((0.0, 0.0), 0.5, -0.5, (lim.accel_max * dt, -lim.alpha_max * dt)),
+                                         ((0.2, 0.1), 0.205, 0.08, (0.205, 0.08))):
+        ctl.unicycle.previous = previous
+        v[rb.dof_adr[0]], v[rb.dof_adr[1]], v[rb.dof_adr[2]] = v_B * math.cos(0.5), v_B * math.sin(0.5), omega_B
+        cmd, _ = ctl.command_of(obs, v)
+        assert (cmd.v_B, cmd.omega_B) == pytest.approx(want, abs=1e-12)
+
+
 def test_the_base_speed_window_follows_the_last_command(robot):
     """v_B and omega_B solved within the acceleration limits of the previous tick's command, whatever the
     task asks (here a reference 0.3 m ahead of the wrist)."""

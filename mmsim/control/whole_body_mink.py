@@ -25,8 +25,8 @@ stretching to the band. There is no base reference, no planned base path and no 
 
 Should the barrier rows have no solution within the joint limits (the state pushed outside the guard's
 margins), they are relaxed to "no worse than now" (right-hand side max(., 0)), which dq = 0 meets.
-The command is v_B = cos(theta_B) x_B_dot + sin(theta_B) y_B_dot, omega_B = theta_B_dot and the arm's
-rates; the solved lateral speed is reported as `v_lat` (zero to the solver's precision).
+The command is v_B = cos(theta_B) x_B_dot + sin(theta_B) y_B_dot, omega_B = theta_B_dot (clipped to the
+tick's window, which the solver meets only to its tolerance) and the arm's rates; the solved lateral speed is reported as `v_lat` (zero to the solver's precision).
 
 Orientation: only the wrist centre's position is a task. A tool-orientation task would set the FrameTask's
 orientation cost and target in `_wrist_target` and release j4..j6 from `_frozen`.
@@ -260,7 +260,12 @@ class WholeBodyMinkController(Controller):
         vx, vy = float(v[rb.dof_adr[0]]), float(v[rb.dof_adr[1]])
         q, hold = observation.arm_q, self.wrist_hold
         q_dot = (*(float(v[i]) for i in rb.dof_adr[3:6]), *(WRIST_HOLD_GAIN * (hold[i] - q[3 + i]) for i in range(3)))
-        return Command(c * vx + s * vy, float(v[rb.dof_adr[2]]), q_dot), -s * vx + c * vy
+        # The solver meets its rows only to its tolerance (daqp 0.8 overshot v_max by 0.17 %): the command
+        # is clipped to this tick's window so that the base's limits hold exactly.
+        v_lo, v_hi, w_lo, w_hi = self.unicycle.window(self.dt)
+        v_B = min(max(c * vx + s * vy, v_lo), v_hi)
+        omega_B = min(max(float(v[rb.dof_adr[2]]), w_lo), w_hi)
+        return Command(v_B, omega_B, q_dot), -s * vx + c * vy
 
     def step(self, observation: Observation) -> Tick:
         sol = self.solve_at(observation)
