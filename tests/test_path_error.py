@@ -77,6 +77,48 @@ def test_the_distance_is_the_brute_force_minimum_bit_for_bit(name, rng):
                                f"{points[bad[0]]}: {got[bad[0]]!r} instead of {want[bad[0]]!r}")
 
 
+
+class _Corners:
+    """Samples (duck-typed PathSamples) of a polyline that turns at every block boundary."""
+
+    def __init__(self, rng: np.random.Generator, n_blocks: int):
+        pts, d = [rng.normal(0.0, 3.0, 3)], None
+        step = rng.uniform(0.003, 0.02)
+        for i in range(n_blocks * tracking._BLOCK):
+            if i % tracking._BLOCK == 0:
+                d = rng.normal(size=3)
+                d /= np.linalg.norm(d)
+            pts.append(pts[-1] + step * d * (1.0 + 1e-3 * rng.normal()))
+        self.points, self._blocks = np.array(pts), None
+
+    def blocks(self):
+        if self._blocks is None:
+            self._blocks = tracking._Blocks.of(self.points)
+        return self._blocks
+
+
+def test_the_bound_keeps_a_block_whose_ball_the_rounding_puts_beyond_it(rng):
+    """Where the rounding decides: a point beyond a block's end, on the ray from the block's ball's centre
+    through it, is as far from the ball as from the end, and as far from the end of the block before it
+    (the polyline turns there). The two ends' distances differ in their last bits, and the computed ball
+    can come out beyond the bound by as much: the bound's slack keeps that block, or the minimum is lost
+    (with no slack a few in ten thousand such points differ from the brute force)."""
+    n, bad = 0, []
+    for _ in range(300):
+        samples = _Corners(rng, 6)
+        pts, q = samples.points, []
+        for b in range(6):
+            block = pts[b * tracking._BLOCK:(b + 1) * tracking._BLOCK + 1]
+            centre = 0.5 * (block.min(axis=0) + block.max(axis=0))
+            for end in (block[0], block[-1]):
+                ray = (end - centre) / np.linalg.norm(end - centre)
+                q.extend(end + t * ray for t in rng.uniform(1e-4, 0.05, 6))
+        q = np.array(q)
+        got, want = distance_to_path(samples, q), brute_force(samples, q)
+        bad.extend(q[got.view(np.int64) != want.view(np.int64)])
+        n += len(q)
+    assert not bad, f"{len(bad)} of {n} points differ from the brute force, e.g. {bad[0]}"
+
 def test_where_every_segment_is_about_as_far_every_block_is_searched_and_the_answer_is_still_exact(rng):
     samples = PathSamples(PATHS["circle"])  # the centre is 0.8 m from every segment, to the sagitta
     centre = np.array([1.0, 0.5, 0.95])
