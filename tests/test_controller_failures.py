@@ -73,6 +73,10 @@ CASES = {
                           "controller_error", ("ThreeRates", "3 joint rates in q_dot, not 6")),
     "one_telemetry_value_for_two": (_make("OneValue", answer=lambda: Tick(STILL, (1.0,))), "controller_error",
                                     ("OneValue", "1 telemetry values for its 2 telemetry_fields (a, b)")),
+    # A malformed answer is the controller's error before anything in it is judged as a command.
+    "a_nan_speed_and_three_telemetry_values": (
+        _make("NaNAndThree", answer=lambda: Tick(Command(math.nan, 0.0, (0.0,) * 6), (1.0, 2.0, 3.0))),
+        "controller_error", ("NaNAndThree", "3 telemetry values for its 2 telemetry_fields (a, b)")),
     "a_string_command": (_make("Strings", answer=lambda: Tick(Command("fast", 0.0, (0.0,) * 6), (1.0, 2.0))),
                          "controller_error", ("Strings", "v_B is a str, not a number")),
     "a_string_in_the_telemetry": (_make("WordyTelemetry", answer=lambda: Tick(STILL, (1.0, "two"))), "controller_error",
