@@ -1,6 +1,6 @@
 """Planted errors in the tool's orientation (docs/orientation.md): the wrist's kinematics and inverse, the
 orientation law, the wrist's limits, the tool task's geometry, the whole pose's IK, the loader's checks, the
-measurement from the simulated tool, and the tool task turned or mirrored with the world."""
+measurement from the simulated tool (and its tracker in one call), and the tool task turned or mirrored with the world."""
 
 from planted import Plant
 
@@ -9,6 +9,8 @@ _TASK = "tests/test_tool_task.py"
 _PATHS = "tests/test_tool_paths.py"
 _WRIST = "tests/test_wrist.py"
 _MOVED = "tests/test_transform_tool.py"
+_FOLLOW = "tests/test_nearest_tracker.py::test_follow_is_update_point_by_point_bit_for_bit"
+_OUT = "mmsim/output/orientation.py"
 
 PLANTS = [
     Plant("wrist inverse: q6 with the wrong sign", "mmsim/model/wrist.py",
@@ -100,4 +102,10 @@ PLANTS = [
     Plant("a mirrored tool start takes the farther wrist solution", "mmsim/scenario/transform.py",
           "if best is None or dist < best[0]:", "if best is None or dist > best[0]:",
           (f"{_MOVED}::test_the_mirrored_wrist_takes_the_solution_within_the_limits",)),
+    Plant("tracker in one call: the points still moving after the sweeps left as they are", _OUT,
+          "            while at < len(pending):", "            while False:", (_FOLLOW,)),
+    Plant("tracker in one call: a window one segment short of update's", _OUT,
+          "        offsets = np.arange(-w, w)", "        offsets = np.arange(1 - w, w)", (_FOLLOW,)),
+    Plant("tracker in one call: each chunk starts from the run's start", _OUT,
+          "            self.k = int(k[-1])\n", "", ("tests/test_nearest_tracker.py::test_chunks_carry_the_tracker_over",)),
 ]
