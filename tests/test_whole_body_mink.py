@@ -219,3 +219,42 @@ def test_the_base_command_keeps_the_unicycles_speed_and_acceleration(held, robot
     assert np.max(np.abs(np.diff(v))) <= lim.accel_max * dt * (1 + 1e-4)
     assert np.max(np.abs(np.diff(w))) <= lim.alpha_max * dt * (1 + 1e-4)
     assert np.max(np.abs(v)) > 0.99 * lim.v_max  # under the hold it commands the base to the limit
+
+
+@pytest.mark.parametrize("name", ["wall_seam", "roll_keyframes"])
+def test_a_tool_task_is_followed_with_the_wrist_released(name):
+    """With a [tool] table j4..j6 are released and the tool frame follows the task (the orientation law's
+    angular velocity as a FrameTask): the measured error stays within a fraction of a degree (with the wrist
+    held it reaches tens of degrees), the wrist does turn, and the workspace holds."""
+    result = Runner(with_overrides(load_scenario(name), duration=8.0), controller="whole_body_mink").run()
+    assert result.violations == 0 and result.verdict[0] in ("ok", "incomplete"), result.verdict
+    assert float(np.max(result.orientation_error_deg)) < 0.2
+    assert max(float(np.max(np.abs(result.telemetry[f"qd{i}"]))) for i in (4, 5, 6)) > 0.05
+
+
+def test_the_released_wrist_keeps_the_orientation_laws_stops(robot):
+    """A solved wrist rate toward a stop the joint is at is commanded as 0; away from it, as solved."""
+    from mmsim.control.orientation import WRIST_STOP_RAD
+
+    sc = load_scenario("wall_seam")
+    setup = make_setup(robot, sc.path)
+    setup = dataclasses.replace(setup, scenario=sc)
+    ctl = WholeBodyMinkController(setup)
+    q = list(sc.start.arm_q)
+    q[3] = robot.geometry.q_max[3] - WRIST_STOP_RAD  # j4 at its stop
+    obs = observe(sc.start.base_pose, tuple(q))
+    ctl.reset(obs)
+    v = np.zeros(robot.model.nv)
+    for rate, want in ((1.5, 0.0), (-1.5, -1.5)):
+        v[robot.dof_adr[6]] = rate
+        cmd, _ = ctl.command_of(obs, v)
+        assert cmd.q_dot[3] == pytest.approx(want, abs=1e-12)
+
+
+def test_it_leaves_minks_shared_identity_as_it_was():
+    """mink 1.3's SE3.identity() hands out one shared array: the controller's targets, written every tick,
+    must be arrays of their own (writing the shared one corrupts every later identity in the process)."""
+    sc = with_overrides(load_scenario("wall_seam"), duration=0.3)
+    Runner(sc, controller="whole_body_mink").run()
+    Runner(with_overrides(load_scenario("line"), duration=0.3), controller="whole_body_mink").run()
+    np.testing.assert_array_equal(mink.SE3.identity().wxyz_xyz, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])

@@ -28,8 +28,13 @@ margins), they are relaxed to "no worse than now" (right-hand side max(., 0)), w
 The command is v_B = cos(theta_B) x_B_dot + sin(theta_B) y_B_dot, omega_B = theta_B_dot (clipped to the
 tick's window, which the solver meets only to its tolerance) and the arm's rates; the solved lateral speed is reported as `v_lat` (zero to the solver's precision).
 
-Orientation: only the wrist centre's position is a task. A tool-orientation task would set the FrameTask's
-orientation cost and target in `_wrist_target` and release j4..j6 from `_frozen`.
+Orientation: without a tool task the wrist joints hold their start angles (the equality above and the
+hold of the other controllers). With one ([tool]), j4..j6 are released and a second FrameTask on the
+`gripper` site asks the tool frame for the orientation law's angular velocity (`OrientationLaw.target`: the
+task's R(sigma) where the wrist is, its rate fed forward, the error decaying at k_O), as the rotation
+exp(omega_T dt) R of one tick, at ORIENTATION_COST per rad; its position is no task. The wrist's rates then
+keep the orientation law's stops (`OrientationLaw.limit`). The workspace rows are unchanged: the wrist
+centre does not move with j4..j6.
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ import numpy as np
 
 from mmsim.control.api import Command, Controller, ControllerSetup, Observation, Tick
 from mmsim.control.guard import WorkspaceBounds
+from mmsim.control.orientation import OrientationLaw
 from mmsim.control.paper import PaperReferenceLaw
 from mmsim.control.wrist_law import WRIST_HOLD_GAIN
 from mmsim.model import kinematics as kin
@@ -52,6 +58,7 @@ POSTURE_COST = 0.2  # [m/s per rad/s]: a joint's posture error rate weighs as th
 POSTURE_RATE = 1.0  # [1/s] the posture task asks q_dot = -POSTURE_RATE (q - q_0) of j1..j3
 REGULARIZATION = 0.01  # [m/s per share of a dof's speed limit]: keeps every dof's rate small unless needed
 FROZEN_DOF_COST = 1.0  # conditioning of the frozen wrist dofs (held at zero exactly by the equality)
+ORIENTATION_COST = 1.0  # [m per rad]: a tick's tool rotation error weighs as this much wrist position error
 CONFIGURATION_LIMIT_GAIN = 0.95  # share of the remaining range a joint may cover in one tick
 MIN_PATH_SPEED = 1e-9  # |r_A'| floor in eq. (9) [m per path unit]
 ACTIVE_TOL = 1e-9  # a row within this of its bound [m, rad] counts as active
@@ -177,7 +184,9 @@ class WholeBodyMinkController(Controller):
         self._q_lo, self._q_hi = np.array(setup.geometry.q_min), np.array(setup.geometry.q_max)
         self.wrist_task = mink.FrameTask(robot.site_wrist, "site", position_cost=1.0, orientation_cost=0.0,
                                          gain=1.0, lm_damping=0.0)
-        self._target = mink.SE3.identity()
+        # Targets rewritten in place every tick, each with its own array: mink 1.3's SE3.identity() hands out
+        # one shared module-level array, which writing in place would corrupt for every other user of it.
+        self._target = mink.SE3(wxyz_xyz=np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
         self.wrist_task.transform_target_to_world = self._target
         post = np.zeros(model.nv)
         post[robot.dof_adr[3:6]] = POSTURE_COST
@@ -186,17 +195,27 @@ class WholeBodyMinkController(Controller):
         speed = np.array([lim.v_max, lim.v_max, lim.omega_max, *lim.q_dot_max])  # (9,) JOINTS order
         reg = np.zeros(model.nv)
         reg[robot.dof_adr] = REGULARIZATION / speed
-        self._frozen = [int(i) for i in robot.dof_adr[6:9]]  # j4..j6
+        self.orientation = OrientationLaw(setup) if sc.tool is not None else None
+        self._frozen = [] if self.orientation else [int(i) for i in robot.dof_adr[6:9]]  # j4..j6 (no tool task)
         reg[self._frozen] = FROZEN_DOF_COST
         self.tasks = [self.wrist_task, self.posture_task, mink.DampingTask(model, reg)]
+        if self.orientation:
+            self.tool_task = mink.FrameTask(robot.site_gripper, "site", position_cost=0.0,
+                                            orientation_cost=ORIENTATION_COST, gain=1.0, lm_damping=0.0)
+            self._tool_target = mink.SE3(wxyz_xyz=np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+            self._turn, self._now, self._axis = np.zeros(4), np.zeros(4), np.zeros(3)
+            self.tool_task.transform_target_to_world = self._tool_target
+            self.tasks.append(self.tool_task)
         self.nonholonomic = NonholonomicConstraint(model, int(robot.qpos_adr[2]), int(robot.dof_adr[0]),
                                                    int(robot.dof_adr[1]))
-        self.constraints = [self.nonholonomic, mink.DofFreezingTask(model, self._frozen)]
+        self.constraints = [self.nonholonomic]
+        if self._frozen:
+            self.constraints.append(mink.DofFreezingTask(model, self._frozen))
         bounds = WorkspaceBounds.of(setup.geometry, sc.workspace, sc.guard)
         self.unicycle = UnicycleLimit(model, robot, lim)
         self.band = WorkspaceBandLimit(model, robot, bounds, sc.guard.kappa)
         self.cylinder = ShoulderCylinderLimit(model, robot, bounds, sc.guard.kappa)
-        arm_speed = {f"j{i + 1}": float(lim.q_dot_max[i]) for i in range(3)}
+        arm_speed = {f"j{i + 1}": float(lim.q_dot_max[i]) for i in range(6 if self.orientation else 3)}
         self.limits = [mink.ConfigurationLimit(model, gain=CONFIGURATION_LIMIT_GAIN),
                        mink.VelocityLimit(model, arm_speed), self.unicycle, self.band, self.cylinder]
         self._pe = np.zeros((3, 3))
@@ -205,6 +224,8 @@ class WholeBodyMinkController(Controller):
         self.s_A = self.setup.scenario.start.s_A
         self.unicycle.previous = (0.0, 0.0)
         self.wrist_hold = tuple(observation.arm_q[3:6])
+        if self.orientation:
+            self.orientation.reset(observation)
         self._pose(observation)
         self.posture_task.set_target(self._qpos.copy())  # q_0: the start angles (base dofs carry no cost)
 
@@ -221,6 +242,21 @@ class WholeBodyMinkController(Controller):
         target = self._target.wxyz_xyz
         mujoco.mju_mat2Quat(target[:4], data.site_xmat[site])
         target[4:] = data.site_xpos[site] + x_dot * self.dt
+
+    def _tool_target_of(self, omega) -> None:
+        """The tool FrameTask's target: the tool frame turned by omega [rad/s] (world) for one tick."""
+        data, site = self.configuration.data, self.robot.site_gripper
+        turn, now, axis, target = self._turn, self._now, self._axis, self._tool_target.wxyz_xyz
+        mujoco.mju_mat2Quat(now, data.site_xmat[site])
+        angle = math.sqrt(omega[0] ** 2 + omega[1] ** 2 + omega[2] ** 2) * self.dt
+        if angle > 0.0:
+            axis[:] = omega
+            axis *= self.dt / angle
+            mujoco.mju_axisAngle2Quat(turn, axis, angle)
+        else:
+            turn[:] = (1.0, 0.0, 0.0, 0.0)
+        mujoco.mju_mulQuat(target[:4], turn, now)  # a world-frame turn: exp(omega dt) R
+        target[4:] = data.site_xpos[site]
 
     def solve(self) -> tuple[np.ndarray, bool]:
         """(v (nv,) [m/s, rad/s], relaxed): the QP of the module docstring at the posed configuration."""
@@ -249,6 +285,9 @@ class WholeBodyMinkController(Controller):
             s_A_dot = self.speed_law.eq9(1.0, rho_A, max(MIN_PATH_SPEED, math.hypot(d_r[0], d_r[1])))
         x_dot = d_r * s_A_dot + g.k_A * (r_Ad - r_A)  # (3,) the wrist's task velocity, world [m/s]
         self._wrist_target(x_dot)
+        if self.orientation:
+            self._tool_target_of(self.orientation.target(observation, r_A.tolist(), self.s_A, s_A_dot,
+                                                         r_Ad.tolist(), d_r.tolist()))
         v, relaxed = self.solve()
         return TickSolution(v, relaxed, s_A_dot, r_Ad, r_A, rho_A)
 
@@ -259,7 +298,11 @@ class WholeBodyMinkController(Controller):
         c, s = math.cos(theta), math.sin(theta)
         vx, vy = float(v[rb.dof_adr[0]]), float(v[rb.dof_adr[1]])
         q, hold = observation.arm_q, self.wrist_hold
-        q_dot = (*(float(v[i]) for i in rb.dof_adr[3:6]), *(WRIST_HOLD_GAIN * (hold[i] - q[3 + i]) for i in range(3)))
+        if self.orientation:
+            wrist_rates, _ = self.orientation.limit(q, tuple(float(v[i]) for i in rb.dof_adr[6:9]))
+        else:
+            wrist_rates = tuple(WRIST_HOLD_GAIN * (hold[i] - q[3 + i]) for i in range(3))
+        q_dot = (*(float(v[i]) for i in rb.dof_adr[3:6]), *wrist_rates)
         # The solver meets its rows only to its tolerance (daqp 0.8 overshot v_max by 0.17 %): the command
         # is clipped to this tick's window so that the base's limits hold exactly.
         v_lo, v_hi, w_lo, w_hi = self.unicycle.window(self.dt)
