@@ -63,7 +63,8 @@ def run_cell(scenarios: Sequence[Scenario], index: int, spec: str, label: str, i
 
     sc = scenarios[index]
     wall0 = time.perf_counter()
-    row = {"scenario": sc.name, "source": sc.source, "controller": label, "spec": spec, "ik": ik}
+    row = {"scenario": sc.name, "source": sc.source, "controller": label, "spec": spec, "ik": ik,
+           "tool_task": sc.tool is not None}
     try:
         result = Runner(sc, controller=spec, ik=ik).run(duration)
     except UsageError:
@@ -73,6 +74,7 @@ def run_cell(scenarios: Sequence[Scenario], index: int, spec: str, label: str, i
                 "violations": 0, "min_margin_m": None, "worst_excursion_m": None, "max_path_error_m": None,
                 "rms_path_error_m": None, "completed": False, "completed_at_s": None, "progress_fraction": 0.0,
                 "max_rho_A_m": None, "sim_time_s": 0.0, "physics_steps": 0,
+                "max_orientation_error_deg": None, "rms_orientation_error_deg": None, "max_tool_path_error_m": None,
                 "wall_time_s": time.perf_counter() - wall0, "series": {"dt_s": SERIES_DT_S, "P_lo_m": [],
                                                                         "P_hi_m": [], "path_error_m": []}}
     s = result.summary()
@@ -89,6 +91,10 @@ def run_cell(scenarios: Sequence[Scenario], index: int, spec: str, label: str, i
             "max_rho_A_m": tr["max_rho_A_m"], "sim_time_s": s["sim_time_s"], "physics_steps": s["physics_steps"],
             "P_min_m": ws["P_min_m"], "P_max_m": ws["P_max_m"], "wall_time_s": time.perf_counter() - wall0,
             "ik_max_difference_rad_s": s.get("ik_difference", {}).get("max_rad_s"),  # --ik both only
+            # A tool task's: the simulated tool frame against the task's, and the tool point to its path.
+            "max_orientation_error_deg": tr.get("max_orientation_error_deg"),
+            "rms_orientation_error_deg": tr.get("rms_orientation_error_deg"),
+            "max_tool_path_error_m": tr.get("max_tool_path_error_m"),
             "series": {"dt_s": SERIES_DT_S,
                        "P_lo_m": _binned(result.P_step, per_bin_steps, np.minimum),
                        "P_hi_m": _binned(result.P_step, per_bin_steps, np.maximum),

@@ -63,6 +63,7 @@ def run_trial(scenario: Scenario, trial: Trial, controller: str = "guarded", ik:
             "completed": pr["completed"], "progress_fraction": pr["fraction"],
             "max_rho_A_m": tr["max_rho_A_m"], "max_rho_B_m": tr["max_rho_B_m"],
             "max_path_error_m": tr["max_path_error_m"], "completed_at_s": pr["completed_at_s"],
+            "max_orientation_error_deg": tr.get("max_orientation_error_deg"),  # a tool task's, else null
             "sim_time_s": summary["sim_time_s"], "wall_time_s": summary["wall_time_s"],
             "controller_error": summary["controller_error"]}
 
@@ -70,7 +71,7 @@ def run_trial(scenario: Scenario, trial: Trial, controller: str = "guarded", ik:
 def _not_run(row: dict, verdict: Verdict, wall0: float) -> dict:
     return {**row, "verdict": verdict.as_dict(), "violations": 0, "min_margin_m": None, "completed": False,
             "progress_fraction": 0.0, "max_rho_A_m": None, "max_rho_B_m": None, "max_path_error_m": None,
-            "completed_at_s": None, "sim_time_s": 0.0, "wall_time_s": time.perf_counter() - wall0,
+            "completed_at_s": None, "max_orientation_error_deg": None, "sim_time_s": 0.0, "wall_time_s": time.perf_counter() - wall0,
             "controller_error": None}
 
 
@@ -112,10 +113,11 @@ class SweepInterrupted(KeyboardInterrupt):
 
 
 def aggregate(rows: Sequence[dict]) -> dict:
-    """Totals over a sweep's rows (margins and tracking errors in [m], null where no trial has one) and the
+    """Totals over a sweep's rows (margins and tracking errors in [m], a tool task's orientation error in
+    [deg], null where no trial has one) and the
     worst verdict (the shared precedence), whose exit status is the sweep's."""
     def finite(key):
-        return [r[key] for r in rows if r[key] is not None]
+        return [r[key] for r in rows if r.get(key) is not None]
 
     verdicts = [row_verdict(r) for r in rows]
     counts = {status: sum(1 for v in verdicts if v.status == status)
@@ -128,4 +130,5 @@ def aggregate(rows: Sequence[dict]) -> dict:
             "worst_max_rho_A_m": max(finite("max_rho_A_m"), default=None),
             "worst_max_rho_B_m": max(finite("max_rho_B_m"), default=None),
             "worst_max_path_error_m": max(finite("max_path_error_m"), default=None),
+            "worst_max_orientation_error_deg": max(finite("max_orientation_error_deg"), default=None),
             "verdict": worst(verdicts).as_dict()}

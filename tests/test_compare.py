@@ -21,7 +21,8 @@ import pytest
 from mmsim.cli import main
 from mmsim.compare import SERIES_DT_S, compare, controller_labels, run_cell, verdict_of
 from mmsim.parallel import run_parallel
-from mmsim.output.compare_table import CSV_COLUMNS, markdown, path_error_cell, workspace_cell
+from mmsim.output.compare_table import (CSV_COLUMNS, ORIENTATION_TITLE, markdown, orientation_cell, path_error_cell,
+                                        workspace_cell)
 from mmsim.scenario.loader import load_scenario, with_overrides
 from mmsim.sim.runner import Runner
 
@@ -109,6 +110,29 @@ def test_a_cell_gives_the_verdict_and_its_numbers():
     rows = [_row("ok", scenario=s, controller=c, completed_at_s=1.0) for s in ("b", "a") for c in ("y", "x")]
     lines = markdown(rows).splitlines()
     assert lines[2:4] == ["| scenario | y | x |", "|---|---|---|"] and lines[4].startswith("| b | ok: ")
+    assert ORIENTATION_TITLE not in markdown(rows)  # no tool task: no orientation table
+
+
+def test_a_tool_task_adds_the_orientation_table_of_its_scenarios_only():
+    rows = [_row("ok", scenario=s, controller=c, completed_at_s=1.0, tool_task=s == "wipe",
+                 max_orientation_error_deg=0.0574 if s == "wipe" else None,
+                 rms_orientation_error_deg=0.025 if s == "wipe" else None) for s in ("line", "wipe") for c in ("y", "x")]
+    assert orientation_cell(rows[2]) == "max 0.06 / RMS 0.03 deg" and orientation_cell(rows[0]) == "n/a"
+    text = markdown(rows)
+    table = text.split(f"**{ORIENTATION_TITLE}**")[1].strip().splitlines()
+    assert table == ["| scenario | y | x |", "|---|---|---|", "| wipe | max 0.06 / RMS 0.03 deg | max 0.06 / RMS 0.03 deg |"]
+
+
+def test_a_tool_scenarios_row_holds_its_runs_orientation_and_tool_point_errors():
+    sc = with_overrides(load_scenario("wall_seam"), duration=2.0)
+    row = run_cell((sc,), 0, "guarded", "guarded", "analytic", None)
+    tr = Runner(sc, controller="guarded").run().summary()["tracking"]
+    assert row["tool_task"] is True
+    assert (row["max_orientation_error_deg"], row["rms_orientation_error_deg"], row["max_tool_path_error_m"]) == \
+        (tr["max_orientation_error_deg"], tr["rms_orientation_error_deg"], tr["max_tool_path_error_m"])
+    assert row["max_orientation_error_deg"] > 0.0
+    plain = run_cell((with_overrides(load_scenario("line"), duration=0.5),), 0, "guarded", "guarded", "analytic", None)
+    assert plain["tool_task"] is False and plain["max_orientation_error_deg"] is None
 
 
 def test_labels_are_the_names_or_the_class():
@@ -183,7 +207,7 @@ def test_without_matplotlib_the_plot_is_exit_2_before_anything_runs(tmp_path, mo
 
 # --- README's table -------------------------------------------------------------------------------
 
-README_CELLS = (("push", "guarded"), ("sharp_turn", "paper"))  # two of the cheapest (about 0.5 s each)
+README_CELLS = (("push", "guarded"), ("sharp_turn", "paper"), ("wall_seam", "guarded"))  # cheap ones (0.5-2 s)
 
 
 @pytest.fixture(scope="module")
@@ -207,17 +231,28 @@ def _grid(block: str) -> dict[tuple[str, str], str]:
     return cells
 
 
+def _parts(block: str) -> tuple[str, str, str]:
+    """README's table: the workspace, path error and orientation parts."""
+    workspace, rest = block.split("**Path error")
+    path_error, orientation = rest.split(f"**{ORIENTATION_TITLE}**")
+    return workspace, path_error, orientation
+
+
 def test_readme_table_has_the_commands_format_for_every_shipped_scenario(readme_table):
     controllers, block = readme_table
-    workspace, path_error = block.split("**Path error")
+    workspace, path_error, orientation = _parts(block)
     labels = controller_labels(controllers)
     shipped = sorted(p.stem for p in (ROOT / "scenarios").glob("*.toml"))
-    for part, pattern in ((workspace, r"ok: margin -?\d+ mm, done at \d+\.\d s|\*\*violated\*\*: \d+ steps, \d+ mm out"
-                           r"|\*\*[a-z]+\*\*: margin (-?\d+ mm|n/a), \d+ %"),
-                          (path_error, r"max \d+\.\d / RMS \d+\.\d mm|n/a")):
+    with_tool = sorted(p.stem for p in (ROOT / "scenarios").glob("*.toml") if load_scenario(p).tool is not None)
+    assert with_tool
+    for part, names, pattern in (
+            (workspace, shipped, r"ok: margin -?\d+ mm, done at \d+\.\d s|\*\*violated\*\*: \d+ steps, \d+ mm out"
+                                 r"|\*\*[a-z]+\*\*: margin (-?\d+ mm|n/a), \d+ %"),
+            (path_error, shipped, r"max \d+\.\d / RMS \d+\.\d mm|n/a"),
+            (orientation, with_tool, r"max \d+\.\d\d / RMS \d+\.\d\d deg|n/a")):
         cells = _grid(part)
-        assert sorted({s for s, _ in cells}) == shipped
-        assert sorted({c for _, c in cells}) == sorted(labels) and len(cells) == len(shipped) * len(labels)
+        assert sorted({s for s, _ in cells}) == names
+        assert sorted({c for _, c in cells}) == sorted(labels) and len(cells) == len(names) * len(labels)
         bad = {k: v for k, v in cells.items() if not re.fullmatch(pattern, v)}
         assert not bad, bad
     assert block.startswith("**Workspace and completion**")
@@ -226,8 +261,10 @@ def test_readme_table_has_the_commands_format_for_every_shipped_scenario(readme_
 @pytest.mark.parametrize("scenario, controller", README_CELLS)
 def test_readme_table_has_what_a_run_measures(readme_table, scenario, controller):
     controllers, block = readme_table
-    workspace, path_error = (_grid(part) for part in block.split("**Path error"))
+    workspace, path_error, orientation = (_grid(part) for part in _parts(block))
     sc = load_scenario(ROOT / "scenarios" / f"{scenario}.toml")
     row = run_cell((sc,), 0, controller, controller, "analytic", None)
     assert workspace[scenario, controller] == workspace_cell(row)
     assert path_error[scenario, controller] == path_error_cell(row)
+    if sc.tool is not None:
+        assert orientation[scenario, controller] == orientation_cell(row)

@@ -667,3 +667,19 @@ def test_a_tool_tasks_path_scale_scales_the_tool_points_path_for_the_coordinatio
     assert np.allclose(scaled.tool.path.tool.third_derivative(1.0),
                        np.array(tool0.third_derivative(1.0)) * (1.2, 1.2, 1.0))
     Runner(scaled, controller="guarded").run(0.5)  # accepted and runs
+
+
+def test_a_tool_task_trial_reports_its_orientation_error_and_the_sweep_its_worst():
+    """A sweep of a tool scenario: each row has the run's own largest orientation error [deg], the totals the
+    worst of them; a scenario without a tool task has none (null)."""
+    from mmsim.sweep import run_trial
+
+    sc = load_scenario("wall_seam")
+    rows = [run_trial(sc, t, duration=1.5) for t in draw_trials(sc, 2, SEED)]
+    for row, t in zip(rows, draw_trials(sc, 2, SEED)):
+        want = Runner(apply_trial(sc, t), controller="guarded").run(1.5).summary()["tracking"]
+        assert row["max_orientation_error_deg"] == want["max_orientation_error_deg"] > 0.0
+    assert aggregate(rows)["worst_max_orientation_error_deg"] == max(r["max_orientation_error_deg"] for r in rows)
+    line = load_scenario("line")
+    plain = run_trial(line, draw_trials(line, 1, SEED)[0], duration=0.2)
+    assert plain["max_orientation_error_deg"] is None and aggregate([plain])["worst_max_orientation_error_deg"] is None

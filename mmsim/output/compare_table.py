@@ -2,7 +2,8 @@
 extension of `--out`.
 
 Markdown is two tables, scenarios down and controllers across (README's controller table is this output):
-the workspace and completion of each run, then its path error. A cell of the first reads
+the workspace and completion of each run, then its path error; and a third for the scenarios with a tool
+task, if any: the angle of R_desired^T R_actual of the simulated tool frame (`max 0.06 / RMS 0.03 deg`). A cell of the first reads
 
     ok: margin 99 mm, done at 42.3 s        the workspace held at every physics step; the path's end reached
     **violated**: 6548 steps, 37 mm out     physics steps outside [P_min, P_max], and the worst excursion
@@ -10,7 +11,7 @@ the workspace and completion of each run, then its path error. A cell of the fir
 
 and of the second `max 18.2 / RMS 6.1 mm`: the 3-D distance of the actual wrist to the desired path. CSV
 is one line per run with every number in SI units (with `--ik both`, mink's largest difference from the
-analytic joint rates); JSON is the whole payload (rows with their series).
+analytic joint rates; with a tool task, its orientation errors in degrees and its tool point's path error); JSON is the whole payload (rows with their series).
 """
 
 from __future__ import annotations
@@ -23,9 +24,11 @@ import os
 FORMATS = {".md": "markdown", ".csv": "csv", ".json": "json"}
 CSV_COLUMNS = ("scenario", "controller", "spec", "ik", "status", "reason", "at_s", "violations", "min_margin_m",
                "worst_excursion_m", "max_path_error_m", "rms_path_error_m", "completed", "completed_at_s",
-               "progress_fraction", "sim_time_s", "wall_time_s", "ik_max_difference_rad_s")
+               "progress_fraction", "sim_time_s", "wall_time_s", "ik_max_difference_rad_s",
+               "max_orientation_error_deg", "rms_orientation_error_deg", "max_tool_path_error_m")
 WORKSPACE_TITLE = "Workspace and completion"
 PATH_ERROR_TITLE = "Path error (max / RMS)"
+ORIENTATION_TITLE = "Tool orientation error (max / RMS), the scenarios with a tool task"
 
 
 def table_format(path: str, flag: str = "--out") -> str:
@@ -60,6 +63,13 @@ def path_error_cell(row: dict) -> str:
     return f"max {1000 * hi:.1f} / RMS {1000 * rms:.1f} mm"
 
 
+def orientation_cell(row: dict) -> str:
+    hi, rms = row.get("max_orientation_error_deg"), row.get("rms_orientation_error_deg")
+    if hi is None or rms is None:
+        return "n/a"
+    return f"max {hi:.2f} / RMS {rms:.2f} deg"
+
+
 def _grid(rows: list[dict], cell) -> list[str]:
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     controllers = list(dict.fromkeys(r["controller"] for r in rows))
@@ -71,9 +81,13 @@ def _grid(rows: list[dict], cell) -> list[str]:
 
 
 def markdown(rows: list[dict]) -> str:
-    """The two tables of the module docstring, each under its title in bold."""
-    return "\n".join([f"**{WORKSPACE_TITLE}**", "", *_grid(rows, workspace_cell), "",
-                      f"**{PATH_ERROR_TITLE}**", "", *_grid(rows, path_error_cell)]) + "\n"
+    """The tables of the module docstring, each under its title in bold."""
+    lines = [f"**{WORKSPACE_TITLE}**", "", *_grid(rows, workspace_cell), "",
+             f"**{PATH_ERROR_TITLE}**", "", *_grid(rows, path_error_cell)]
+    tool = [r for r in rows if r.get("tool_task")]
+    if tool:
+        lines += ["", f"**{ORIENTATION_TITLE}**", "", *_grid(tool, orientation_cell)]
+    return "\n".join(lines) + "\n"
 
 
 def csv_text(rows: list[dict]) -> str:
