@@ -459,7 +459,7 @@ def test_old_sweeps_draw_what_they_drew_before_and_the_new_ranges_change_none_of
 
 def test_parameters_are_drawn_in_their_ranges_and_trial_k_does_not_depend_on_n(study):
     ranges = {name: (lo, hi) for name, lo, hi in study.sweep.parameters}
-    assert list(ranges) == list(SWEPT)  # all of them, in SWEPT's order
+    assert list(ranges) == [n for n in SWEPT if n != "k_O"]  # all but the tool task's, in SWEPT's order
     trials = draw_trials(study, 200, SEED)
     assert draw_trials(study, 7, SEED) == trials[:7] and draw_trials(study, 300, SEED)[:200] == trials
     for name, (lo, hi) in ranges.items():
@@ -477,7 +477,7 @@ def test_each_parameter_has_a_stream_of_its_own(everything, study):
     assert [t.values["k_A"] for t in draw_trials(alone, 400, SEED)] == k_A
     no_disturbances = dataclasses.replace(alone, disturbances=(), obstacles=())
     assert [t.values["k_A"] for t in draw_trials(no_disturbances, 400, SEED)] == k_A
-    columns = {name: [t.values[name] for t in trials] for name in SWEPT if name != "ctrl_dt"}
+    columns = {name: [t.values[name] for t in trials] for name in SWEPT if name not in ("ctrl_dt", "k_O")}
     columns.update(dx=[t.base_offset[0] for t in trials], shift=[t.window_shift[0] for t in trials])
     corr = np.corrcoef(np.array(list(columns.values())))
     off_diagonal = np.abs(corr[~np.eye(len(columns), dtype=bool)])
@@ -546,6 +546,7 @@ SWEEP_REJECTIONS = {
     "scale not positive": ("path_scale = [-1.0, 1.0]\n", "sweep.path_scale[0]", "must be > 0"),
     "scale reversed": ("path_scale = [1.5, 1.0]\n", "sweep.path_scale", "lo <= hi"),
     "gains not a table": ("gains = 2.0\n", "sweep.gains", "must be a table"),
+    "k_O without a tool task": ("[sweep.tool]\nk_O = [1.0, 8.0]\n", "sweep.tool.k_O", "no [tool] table"),
 }
 
 
@@ -683,3 +684,44 @@ def test_a_tool_task_trial_reports_its_orientation_error_and_the_sweep_its_worst
     line = load_scenario("line")
     plain = run_trial(line, draw_trials(line, 1, SEED)[0], duration=0.2)
     assert plain["max_orientation_error_deg"] is None and aggregate([plain])["worst_max_orientation_error_deg"] is None
+
+
+TOOL_SWEEP = "[sweep.tool]\nk_O = [1.0, 20.0]\n"
+
+
+def test_a_tool_tasks_orientation_gain_is_drawn_on_a_stream_of_its_own():
+    """[sweep.tool] k_O: drawn in its range, put into the tool task the controller follows, on its own stream
+    (the other draws as without it), and its range checked like the others'."""
+    from mmsim.errors import ScenarioError
+    from mmsim.scenario.parameters import with_parameters
+
+    text = (ROOT / "scenarios" / "wall_seam.toml").read_text()
+    plain = parse_scenario(text, "wall_seam.toml")
+    swept = parse_scenario(text + "\n" + TOOL_SWEEP, "wall_seam.toml")
+    assert swept.sweep.parameters == (("k_O", 1.0, 20.0),)
+    trials = draw_trials(swept, 300, SEED)
+    k_O = np.array([t.values["k_O"] for t in trials])
+    assert 1.0 <= k_O.min() < 2.9 and 18.1 < k_O.max() <= 20.0
+    assert [dataclasses.replace(t, parameters=()) for t in trials] == draw_trials(plain, 300, SEED)
+    assert apply_trial(swept, trials[0]).tool.k_O == trials[0].values["k_O"]
+    assert with_parameters(swept, {"k_O": 7.5}).tool.path is swept.tool.path
+    for extra, field in (("[sweep.tool]\nk_O = [3.0, 2.0]\n", "sweep.tool.k_O"),
+                         ("[sweep.tool]\nk_A = [1.0, 2.0]\n", "sweep.tool.k_A")):
+        with pytest.raises(ScenarioError) as info:
+            parse_scenario(text + "\n" + extra, "wall_seam.toml")
+        assert info.value.field == field
+
+
+def test_a_drawn_orientation_gain_too_fast_for_the_control_period_is_infeasible():
+    """k_O ctrl_dt >= 1 (the [tool] table's own check), from a drawn k_O or a drawn ctrl_dt: not run, the
+    loader's reason; the orientation error falls as k_O rises."""
+    text = (ROOT / "scenarios" / "wall_seam.toml").read_text()
+    sc = parse_scenario(text + "\n" + TOOL_SWEEP, "wall_seam.toml")
+    base = draw_trials(sc, 3, SEED)
+    trials = [dataclasses.replace(base[0], parameters=(("k_O", 150.0),)),
+              dataclasses.replace(base[1], parameters=(("k_O", 1.0),)),
+              dataclasses.replace(base[2], parameters=(("k_O", 16.0),))]
+    rows = run_trials(sc, trials, duration=2.0, workers=1)
+    assert [r["verdict"]["status"] for r in rows] == ["infeasible", "incomplete", "incomplete"]
+    assert rows[0]["verdict"]["reason"].startswith("tool.k_O: k_O * rates.ctrl_dt must be < 1")
+    assert rows[1]["max_orientation_error_deg"] > rows[2]["max_orientation_error_deg"] > 0.0

@@ -315,3 +315,26 @@ def test_crowded_tick_labels_are_thinned_until_none_overlap():
     assert overlapping()  # the case: labels run together
     _untangle_ticks(fig, [ax], MaxNLocator)
     assert not overlapping() and len([t for t in ax.xaxis.get_majorticklabels() if t.get_text()]) >= 2
+
+
+def test_a_tool_task_sweep_adds_the_orientation_error_row():
+    """A sweep of a tool task's rows (k_O drawn): a fourth row of panels, the largest orientation error [deg]
+    against each drawn value, the drawn parameter's label on that bottom row; without a tool task, three."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for i in range(12):
+        row = _row(i, margin=0.1 + 0.01 * rng.random())
+        row.update(parameters={"k_O": 1.0 + i, "k_A": 2.0 + 0.3 * i}, completed_at_s=15.0 + rng.random(),
+                   max_orientation_error_deg=0.5 / (1.0 + i))
+        rows.append(row)
+    fig = sweep_figure(_payload(rows))
+    panels = fig.axes[3:]
+    assert len(panels) == 4 * 2
+    k_O_error = panels[7]  # row 4 (orientation), column 2 (k_O after k_A: SWEPT's order)
+    assert k_O_error.get_ylabel() == "" and panels[6].get_ylabel() == "max orientation error [°]"
+    assert k_O_error.get_xlabel() == "k_O [1/s]" and panels[2].get_xlabel() == ""
+    held = next(c for c in k_O_error.collections if c.get_label() == "held").get_offsets()
+    assert np.allclose(sorted(map(tuple, np.asarray(held))), [(1.0 + i, 0.5 / (1.0 + i)) for i in range(12)])
+    for row in rows:
+        row["max_orientation_error_deg"] = None
+    assert len(sweep_figure(_payload(rows)).axes[3:]) == 3 * 2

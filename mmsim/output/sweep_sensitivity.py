@@ -1,5 +1,6 @@
 """A sweep's outcome against each parameter it drew (`mmsim sweep --plot`): one small scatter per parameter
-and outcome (the trial's minimum workspace margin, its largest path error, when it completed the path),
+and outcome (the trial's minimum workspace margin, its largest path error, when it completed the path, and
+with a tool task its largest orientation error),
 failing trials marked, so a sensitivity study is one command.
 
 `swept_columns(payload)` reads the drawn values from the rows `mmsim sweep --out` writes: the controller
@@ -69,18 +70,24 @@ def swept_columns(payload: dict) -> list[Column]:
 
 
 def outcomes(rows) -> list[Outcome]:
-    """What each panel row shows: the minimum margin [mm], the largest path error [mm], the completion time [s]."""
+    """What each panel row shows: the minimum margin [mm], the largest path error [mm], the completion time [s],
+    and with a tool task the largest orientation error [deg]."""
     def get(key, factor=1.0):
         return np.array([np.nan if r.get(key) is None else factor * r[key] for r in rows], dtype=float)
 
-    return [Outcome("min margin [mm]", get("min_margin_m", 1000.0)),
-            Outcome("max path error [mm]", get("max_path_error_m", 1000.0)),
-            Outcome("completed at [s]", get("completed_at_s"))]
+    out = [Outcome("min margin [mm]", get("min_margin_m", 1000.0)),
+           Outcome("max path error [mm]", get("max_path_error_m", 1000.0)),
+           Outcome("completed at [s]", get("completed_at_s"))]
+    orientation = get("max_orientation_error_deg")
+    if np.isfinite(orientation).any():  # a tool task's
+        out.append(Outcome("max orientation error [°]", orientation))
+    return out
 
 
 def draw_sensitivity(fig, grid, rows, columns: list[Column]) -> list:
     """Panels of every outcome (grid's rows) against every column (its columns, at most grid's width), the
-    outcome's y axis shared along a row; returns the axes, row by row. grid: a (3, k) gridspec.
+    outcome's y axis shared along a row; returns the axes, row by row. grid: a (len(outcomes(rows)), k)
+    gridspec.
 
     MARKERS says what the markers are (the caption carries it: a legend would cover the small panels).
     """
@@ -89,7 +96,9 @@ def draw_sensitivity(fig, grid, rows, columns: list[Column]) -> list:
     ends = np.array([r.get("sim_time_s", np.nan) for r in rows], dtype=float)
     done = np.array([bool(r.get("completed")) for r in rows])
     grid_axes: list[list] = []
-    for i, outcome in enumerate(outcomes(rows)):
+    shown = outcomes(rows)
+    last = len(shown) - 1
+    for i, outcome in enumerate(shown):
         row_axes: list = []
         for j, column in enumerate(columns):
             ax = fig.add_subplot(grid[i, j], sharey=row_axes[0] if row_axes else None,
@@ -107,10 +116,10 @@ def draw_sensitivity(fig, grid, rows, columns: list[Column]) -> list:
             if i == 0 and np.isfinite(y).any() and np.nanmin(y) <= 0.0:
                 ax.axhline(0.0, color="k", lw=0.8, ls="--", label="workspace bound")
             ax.grid(alpha=0.3)
-            ax.tick_params(labelsize=7, labelleft=j == 0, labelbottom=i == 2)
+            ax.tick_params(labelsize=7, labelleft=j == 0, labelbottom=i == last)
             if j == 0:
                 ax.set_ylabel(outcome.label, fontsize=8)
-            if i == 2:
+            if i == last:
                 ax.set_xlabel(column.label, fontsize=8)
             row_axes.append(ax)
         grid_axes.append(row_axes)

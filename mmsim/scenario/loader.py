@@ -230,9 +230,9 @@ def _obstacles(tables: list[Table]) -> tuple[Obstacle, ...]:
     return tuple(out)
 
 
-def _sweep(t: Table, rates: Rates) -> Sweep:
+def _sweep(t: Table, rates: Rates, has_tool: bool) -> Sweep:
     t.allow(("base_offset_xy", "base_offset_yaw_deg", "disturbance_shift", "disturbance_duration_scale",
-             "disturbance_magnitude_scale", "ctrl_dt", "path_scale", "gains"))
+             "disturbance_magnitude_scale", "ctrl_dt", "path_scale", "gains", "tool"))
     scales = {}
     for key in ("disturbance_duration_scale", "disturbance_magnitude_scale"):
         lo, hi = t.vec(key, 2, (1.0, 1.0), ge=0.0)
@@ -242,11 +242,11 @@ def _sweep(t: Table, rates: Rates) -> Sweep:
     return Sweep(base_offset_xy=t.num("base_offset_xy", 0.0, ge=0.0),
                  base_offset_yaw=math.radians(t.num("base_offset_yaw_deg", 0.0, ge=0.0)),
                  disturbance_shift=t.num("disturbance_shift", 0.0, ge=0.0), **scales,
-                 parameters=read_ranges(t, rates.sim_dt))
+                 parameters=read_ranges(t, rates.sim_dt, has_tool))
 
 
 def check_values(scenario: Scenario) -> None:
-    """The loader's own checks of [rates], [gains], [guard] and the path's speed on a scenario's values, as if a
+    """The loader's own checks of [rates], [gains], [guard], [tool]'s k_O and the path's speed on a scenario's values, as if a
     file had given them (a sweep's drawn trial): ScenarioError naming the field (`gains.k_A`, ...)."""
     source = scenario.source or f"scenario {scenario.name!r}"
 
@@ -255,6 +255,10 @@ def check_values(scenario: Scenario) -> None:
 
     rates = _rates(table("rates", scenario.rates))
     _guard(table("guard", scenario.guard), _gains(table("gains", scenario.gains), rates))
+    tool = scenario.tool
+    if tool is not None and tool.k_O * rates.ctrl_dt >= 1.0:  # as [tool] checks it (a drawn k_O or ctrl_dt)
+        raise ScenarioError(source, "tool.k_O", f"k_O * rates.ctrl_dt must be < 1 for a stable sampled loop, got "
+                                                f"{tool.k_O} * {rates.ctrl_dt} = {tool.k_O * rates.ctrl_dt:.3g}")
     if scenario.path.min_horizontal_speed() <= MIN_HORIZONTAL_SPEED:
         raise ScenarioError(source, "path", "the path's horizontal speed |(dx/ds, dy/ds)| vanishes somewhere")
 
@@ -292,7 +296,7 @@ def parse_scenario(text: str, source: str) -> Scenario:
         completion_tolerance=top.num("completion_tolerance", d["completion_tolerance"], gt=0.0),
         on_path_tolerance=top.num("on_path_tolerance", d["on_path_tolerance"], gt=0.0),
         stall_timeout=top.num("stall_timeout", d["stall_timeout"], gt=0.0, le=MAX_DURATION_S),
-        sweep=_sweep(top.sub("sweep", None), rates), tool=tool,
+        sweep=_sweep(top.sub("sweep", None), rates, tool is not None), tool=tool,
         check=parse_check(top.sub("check", None), duration, MAX_DURATION_S))
 
 

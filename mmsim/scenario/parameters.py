@@ -1,7 +1,8 @@
 """The controller and task parameters a sweep can draw, and a scenario with drawn values put in.
 
 `[sweep.gains]` draws the paper's gains and speeds by their names and the coordination band by its centre
-and width; `[sweep]` draws the control period `ctrl_dt` and the path's scale `path_scale`
+and width; `[sweep]` draws the control period `ctrl_dt` and the path's scale `path_scale`; `[sweep.tool]`
+draws a tool task's orientation gain `k_O`
 (scenarios/README.md). `with_parameters` is pure: whether the result is a scenario the loader accepts is
 `mmsim.scenario.loader.check_values` and `mmsim.scenario.feasibility.check_scenario`.
 """
@@ -23,7 +24,7 @@ SWEPT_GAINS = {"gamma": "1/s", "k_B": "1/s", "k_A": "1/s", "alpha_A": "1/m", "al
                "mu_B": "", "v_A0": "m/s", "v_B0": "m/s", "R_center": "m", "R_width": "m"}
 # Every parameter in the order a Trial lists them. A parameter's position names its random stream
 # (mmsim.scenario.trials.draw_trials): append new ones at the end, never reorder.
-SWEPT = {**SWEPT_GAINS, "ctrl_dt": "s", "path_scale": ""}
+SWEPT = {**SWEPT_GAINS, "ctrl_dt": "s", "path_scale": "", "k_O": "1/s"}  # k_O: a tool task's ([sweep.tool])
 STEPS_REL_TOL = 1e-9  # a range's end within this (relative) of a whole multiple of sim_dt counts as one
 
 
@@ -41,9 +42,10 @@ def _range(t: Table, key: str) -> tuple[float, float] | None:
     return value
 
 
-def read_ranges(t: Table, sim_dt: float) -> tuple[tuple[str, float, float], ...]:
-    """(name, lo, hi) of the [sweep.gains] ranges and [sweep]'s ctrl_dt and path_scale (t: the [sweep] table),
-    in SWEPT's order. sim_dt [s]: the file's physics step, which ctrl_dt's range must hold a multiple of."""
+def read_ranges(t: Table, sim_dt: float, has_tool: bool = False) -> tuple[tuple[str, float, float], ...]:
+    """(name, lo, hi) of the [sweep.gains] ranges, [sweep]'s ctrl_dt and path_scale and [sweep.tool]'s k_O
+    (t: the [sweep] table), in SWEPT's order. sim_dt [s]: the file's physics step, which ctrl_dt's range must
+    hold a multiple of; has_tool: the file has a [tool] table (without one there is no k_O to draw)."""
     g = t.sub("gains", None)
     for key in sorted(set(g.data) & {"R_min", "R_max"}):
         g.fail(key, "the band is swept by its centre and width: R_center = [lo, hi] ((R_min + R_max) / 2, m) "
@@ -51,6 +53,11 @@ def read_ranges(t: Table, sim_dt: float) -> tuple[tuple[str, float, float], ...]
     g.allow(SWEPT_GAINS)
     ranges = {key: _range(g, key) for key in SWEPT_GAINS}
     ranges.update(ctrl_dt=_range(t, "ctrl_dt"), path_scale=_range(t, "path_scale"))
+    tool = t.sub("tool", None)
+    tool.allow(("k_O",))
+    ranges["k_O"] = _range(tool, "k_O")
+    if ranges["k_O"] is not None and not has_tool:
+        tool.fail("k_O", "the scenario has no [tool] table: there is no orientation gain to draw")
     if ranges["ctrl_dt"] is not None:
         n_lo, n_hi = control_steps(*ranges["ctrl_dt"], sim_dt)
         if n_lo > n_hi:
@@ -68,7 +75,8 @@ def with_parameters(scenario: Scenario, values: Mapping[str, float]) -> Scenario
     path_scale scales the path about its start, horizontally (`mmsim.paths.Scaled`); the start state, the
     obstacles and the heights stay as they are. With a tool task it is the tool point's path that is scaled
     (its orientation then follows the scaled path where it follows the path at all), and the wrist centre's
-    path is the new task's, for the coordination and the orientation law alike.
+    path is the new task's, for the coordination and the orientation law alike. k_O [1/s] is the tool task's
+    orientation gain (KeyError without a tool task).
     """
     unknown = set(values) - set(SWEPT)
     if unknown:
@@ -91,4 +99,8 @@ def with_parameters(scenario: Scenario, values: Mapping[str, float]) -> Scenario
             tp = tool.path
             path = ToolPath(Scaled(tp.tool, values["path_scale"]), tp.orientation, tp.offset)
             tool = dataclasses.replace(tool, path=path)
+    if "k_O" in values:
+        if tool is None:
+            raise KeyError("k_O: the scenario has no tool task")
+        tool = dataclasses.replace(tool, k_O=values["k_O"])
     return dataclasses.replace(scenario, gains=dataclasses.replace(g, **gains), rates=rates, path=path, tool=tool)
