@@ -18,13 +18,13 @@ import pytest
 from mmsim.errors import ScenarioError
 from mmsim.model import kinematics as kin
 from mmsim.model import wrist as wr
-from mmsim.paths import Arc, FigureEight, Line, Polyline, Sine, Spline
 from mmsim.paths.orientation import FixedOrientation, KeyframeOrientation, NormalOrientation, TangentOrientation
 from mmsim.paths.tool import ToolPath
 from mmsim.paths.transformed import PlanarMotion, Transformed, TransformedOrientation
 from mmsim.scenario.transform import mirrored_tool_arm_q, transform_scenario
 
 from support import PUMA, SCENARIOS
+from test_transform import PATHS as TRANSFORM_PATHS
 
 TOOL_SCENARIOS = ("table_wipe", "wall_seam", "roll_keyframes")
 MOTIONS = {"rot90": PlanarMotion(math.pi / 2), "rot180": PlanarMotion(math.pi),
@@ -112,14 +112,7 @@ def check_moved_wrist_path(original: ToolPath, moved: ToolPath, m: PlanarMotion,
 
 # --- the pieces: the third derivative, the orientation --------------------------------------------
 
-PATHS = {
-    "line": Line((0.55, -0.15, 0.95), (5.55, -0.15, 1.05)),
-    "helix": Arc((0.55, 0.6), 0.75, -math.pi / 2, 3 * math.pi, 0.85, 1.15),
-    "sine": Sine((0.55, -0.15), 0.3, 5.0, 0.4, 2.5, 0.95),
-    "figure_eight": FigureEight((1.0, 0.0), 2.0, 1.0, 1.0, heading_rad=0.4),
-    "spline": Spline([(0, 0, 0.9), (1, 0.2, 1.0), (1.5, 1.5, 1.1), (0.5, 2.0, 0.9)]),
-    "polyline": Polyline([(0.0, 0.0, 1.0), (3.0, 0.0, 1.0), (1.0, 1.5, 1.0)], 0.3),
-}
+PATHS = TRANSFORM_PATHS  # the paths the planar motions are tested on (tests/test_transform.py)
 
 
 @pytest.mark.parametrize("motion", MORE_MOTIONS.values(), ids=MORE_MOTIONS.keys())

@@ -26,7 +26,8 @@ stretching to the band. There is no base reference, no planned base path and no 
 Should the barrier rows have no solution within the joint limits (the state pushed outside the guard's
 margins), they are relaxed to "no worse than now" (right-hand side max(., 0)), which dq = 0 meets.
 The command is v_B = cos(theta_B) x_B_dot + sin(theta_B) y_B_dot, omega_B = theta_B_dot (clipped to the
-tick's window, which the solver meets only to its tolerance) and the arm's rates; the solved lateral speed is reported as `v_lat` (zero to the solver's precision).
+tick's window, which the solver meets only to its tolerance) and the arm's rates; the solved lateral speed
+is reported as `v_lat` (zero to the solver's precision).
 
 Orientation: without a tool task the wrist joints hold their start angles (the equality above and the
 hold of the other controllers). With one ([tool]), j4..j6 are released and a second FrameTask on the
@@ -203,7 +204,7 @@ class WholeBodyMinkController(Controller):
             self.tool_task = mink.FrameTask(robot.site_gripper, "site", position_cost=0.0,
                                             orientation_cost=ORIENTATION_COST, gain=1.0, lm_damping=0.0)
             self._tool_target = mink.SE3(wxyz_xyz=np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
-            self._turn, self._now, self._axis = np.zeros(4), np.zeros(4), np.zeros(3)
+            self._turn, self._now, self._omega = np.zeros(4), np.zeros(4), np.zeros(3)
             self.tool_task.transform_target_to_world = self._tool_target
             self.tasks.append(self.tool_task)
         self.nonholonomic = NonholonomicConstraint(model, int(robot.qpos_adr[2]), int(robot.dof_adr[0]),
@@ -246,15 +247,11 @@ class WholeBodyMinkController(Controller):
     def _tool_target_of(self, omega) -> None:
         """The tool FrameTask's target: the tool frame turned by omega [rad/s] (world) for one tick."""
         data, site = self.configuration.data, self.robot.site_gripper
-        turn, now, axis, target = self._turn, self._now, self._axis, self._tool_target.wxyz_xyz
+        turn, now, target = self._turn, self._now, self._tool_target.wxyz_xyz
         mujoco.mju_mat2Quat(now, data.site_xmat[site])
-        angle = math.sqrt(omega[0] ** 2 + omega[1] ** 2 + omega[2] ** 2) * self.dt
-        if angle > 0.0:
-            axis[:] = omega
-            axis *= self.dt / angle
-            mujoco.mju_axisAngle2Quat(turn, axis, angle)
-        else:
-            turn[:] = (1.0, 0.0, 0.0, 0.0)
+        turn[:] = (1.0, 0.0, 0.0, 0.0)
+        self._omega[:] = omega
+        mujoco.mju_quatIntegrate(turn, self._omega, self.dt)  # exp(omega dt)
         mujoco.mju_mulQuat(target[:4], turn, now)  # a world-frame turn: exp(omega dt) R
         target[4:] = data.site_xpos[site]
 

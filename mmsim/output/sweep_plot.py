@@ -262,7 +262,8 @@ def sweep_figure(payload: dict):
 
     fig = Figure(figsize=(WIDTH_IN, TOP_IN), dpi=100)
     FigureCanvasAgg(fig)
-    band_in = _text_band(fig, failing, caption, TOP_IN + BLOCK_IN * len(blocks) * len(sens.outcomes(rows)) / 3)
+    n = len(sens.outcomes(rows))  # panel rows a block: 3, or 4 with a tool task's orientation error
+    band_in = _text_band(fig, failing, caption, TOP_IN + BLOCK_IN * len(blocks) * n / 3)
     bottom = band_in / fig.get_size_inches()[1]  # the panels are laid out above the text band
     fig.set_layout_engine(ConstrainedLayoutEngine(rect=(0.0, bottom, 1.0, 1.0 - bottom)))
 
@@ -273,7 +274,6 @@ def sweep_figure(payload: dict):
                  f"{agg.get('violating_trials', 0)} violating, {agg.get('completed_trials', 0)} completed, "
                  f"{int(fails.sum())} failing{f' ({not_run} not run: infeasible)' if not_run else ''}; min margin "
                  f"{np.nanmin(margin) if np.isfinite(margin).any() else math.nan:.1f} mm, worst ρ_A {worst_rho:.3f} m")
-    n = len(sens.outcomes(rows))  # panel rows a block: 3, or 4 with a tool task's orientation error
     grid = fig.add_gridspec(1 + n * len(blocks), 1, height_ratios=[TOP_IN] + [BLOCK_IN / 3] * (n * len(blocks)))
     axes = _overview(fig, grid[0].subgridspec(1, 3), rows, fails, margin, rho)
     for k, block in enumerate(blocks):

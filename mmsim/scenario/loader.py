@@ -246,8 +246,9 @@ def _sweep(t: Table, rates: Rates, has_tool: bool) -> Sweep:
 
 
 def check_values(scenario: Scenario) -> None:
-    """The loader's own checks of [rates], [gains], [guard], [tool]'s k_O and the path's speed on a scenario's values, as if a
-    file had given them (a sweep's drawn trial): ScenarioError naming the field (`gains.k_A`, ...)."""
+    """The loader's own checks of [rates], [gains], [guard], [tool]'s k_O and the path's speed on a scenario's
+    values, as if a file had given them (a sweep's drawn trial): ScenarioError naming the field (`gains.k_A`,
+    ...)."""
     source = scenario.source or f"scenario {scenario.name!r}"
 
     def table(prefix: str, values: object) -> Table:

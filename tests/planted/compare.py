@@ -63,7 +63,7 @@ PLANTS = [
           "ORIENTATION_COST = 1.0 ", "ORIENTATION_COST = 0.0 ",
           (f"{WB_TESTS}::test_a_tool_task_is_followed_with_the_wrist_released",)),
     Plant("whole_body_mink: the tool turned against the law's angular velocity", WB,
-          "            axis *= self.dt / angle", "            axis *= -self.dt / angle",
+          "mujoco.mju_quatIntegrate(turn, self._omega, self.dt)", "mujoco.mju_quatIntegrate(turn, self._omega, -self.dt)",
           (f"{WB_TESTS}::test_a_tool_task_is_followed_with_the_wrist_released",)),
     Plant("whole_body_mink: the wrist's target written into mink's shared identity", WB,
           "        self._target = mink.SE3(wxyz_xyz=np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))",
