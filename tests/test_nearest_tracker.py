@@ -25,6 +25,9 @@ PATHS = {
     "two_segments": Line((0.0, 0.0, 1.0), (0.015, 0.0, 1.0)),
 }
 
+# tool_errors' tool point distance is math.dist of Python floats, not numpy's norm: the same within this.
+GAP_RTOL = 1e-13
+
 
 def wrists(samples: PathSamples, rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
     """Point sequences: a wrist that follows the path (lagging, noisy, pausing), one that runs backwards,
@@ -97,4 +100,34 @@ def test_tool_errors_are_those_of_the_point_by_point_tracker(rng):
     tip = wrist + np.einsum("nij,j->ni", R_tool, np.asarray(path.offset))
     on_tool = NearestTracker(PathSamples(path.tool))
     want_gap = np.array([np.linalg.norm(p - path.tool.position(on_tool.nearest(path.tool, p))) for p in tip])
-    assert np.array_equal(got.tool_path_m, want_gap)
+    # math.dist of Python floats against numpy's norm: the same distance to the last bits
+    np.testing.assert_allclose(got.tool_path_m, want_gap, rtol=GAP_RTOL, atol=0.0)
+
+
+def _numpy_newton(path, s, point, max_step):
+    """The Newton step of `nearest_on_path` written on numpy's rows, as it was (the reference)."""
+    rows = path.evaluate(s)
+    e = rows[0] - np.asarray(point)
+    d2 = float(rows[1] @ rows[1] + e @ rows[2])
+    step = float(e @ rows[1]) / (d2 if d2 > 0.0 else float(rows[1] @ rows[1]))
+    return min(path.s_end, max(0.0, s - max(-max_step, min(max_step, step))))
+
+
+# The scalar Newton step against numpy's: the same step but for the order of a dot product's sums [path units].
+NEWTON_ATOL = 1e-12
+
+
+@pytest.mark.parametrize("name", sorted(PATHS))
+def test_the_scalar_newton_step_is_numpys(name, rng):
+    """`nearest_on_path` on Python floats against the numpy form: points near the path and far off it (where
+    |r'|^2 + e.r'' <= 0 and the step falls back on |r'|^2), clamped to max_step and to the path's ends."""
+    path = PATHS[name]
+    s = rng.uniform(-0.05, 1.05, 400) * path.s_end
+    s = np.clip(s, 0.0, path.s_end)
+    spread = rng.choice([0.01, 1.0], 400)[:, None]  # [m]: beside the path, or far off it
+    points = np.array([path.position(v) for v in s]) + rng.normal(0.0, 0.3, (400, 3)) * spread
+    rows = np.empty((3, 3))
+    for v, p in zip(s.tolist(), points):
+        for max_step in (1e-3, 10.0):
+            got = orientation.nearest_on_path(path, v, p, max_step, rows)
+            assert got == pytest.approx(_numpy_newton(path, v, p, max_step), abs=NEWTON_ATOL)

@@ -170,3 +170,29 @@ def test_a_tool_path_whose_offset_is_on_the_axis_keeps_a_fixed_tool_pointing_dow
     path = ToolPath(tool, FixedOrientation(rpy_matrix(math.pi, 0.0, 0.0)), (0.0, 0.0, 0.15))
     for s in (0.0, 1.0, tool.s_end):
         np.testing.assert_allclose(path.position(s), tool.position(s) + (0, 0, 0.15), atol=1e-15)
+
+
+@pytest.mark.parametrize("motion", [None, "turned", "mirrored"])
+@pytest.mark.parametrize("kind", ["fixed", "tangent", "normal", "keyframes"])
+@pytest.mark.parametrize("path", SURFACE_PATHS.values(), ids=SURFACE_PATHS.keys())
+def test_the_rotation_alone_is_the_frames_bit_for_bit(path, kind, motion):
+    """`Orientation.rotation` (what the run's tool errors read) is `frame`'s R to the last bit, without the rates;
+    with the rows r, r' of the path alone; at the ends, the keyframes, between them, and moved (turned or
+    mirrored, as a transformed scenario's is); and `ToolPath.rotation` is `pose`'s."""
+    from mmsim.paths.transformed import PlanarMotion, Transformed, TransformedOrientation
+
+    orientation = _profiles(path)[kind]
+    if motion is not None:
+        m = PlanarMotion(0.576, pivot=(1.0, -2.0)) if motion == "turned" else PlanarMotion(-math.pi / 2, True)
+        path, orientation = Transformed(path, m), TransformedOrientation(orientation, m)
+    s_values = [0.0, path.s_end, *KEY_S, *np.linspace(0.0, path.s_end, 57).tolist()]
+    d = np.zeros((4, 3))
+    for s in s_values:
+        path.eval_into(s, d)
+        d[3] = path.third_derivative(s)
+        rows = d.tolist()
+        assert orientation.rotation(s, rows[:2]) == orientation.frame(s, rows)[0], s
+    tool = ToolPath(path, orientation, OFFSET)
+    for s in s_values:
+        assert tool.rotation_rows(s) == tool.pose(s)[1], s
+        assert np.array_equal(tool.rotation(s), np.array(tool.pose(s)[1]))

@@ -143,13 +143,17 @@ def _nearest_segment(qa: np.ndarray, ab: np.ndarray, valid: np.ndarray | None = 
     return (int(i), float(u[i])) if i.ndim == 0 else (i, np.take_along_axis(u, i[..., None], axis=-1)[..., 0])
 
 
-def nearest_on_path(path, s: float, point, max_step: float) -> float:
+def nearest_on_path(path, s: float, point, max_step: float, rows: np.ndarray | None = None) -> float:
     """s refined toward the parameter of the path's point nearest `point` [m] by one Newton step on
-    |r(s) - point|^2, of at most max_step (path units: a sample spacing), kept within the path."""
-    rows = path.evaluate(s)
-    e = rows[0] - np.asarray(point)
-    d2 = float(rows[1] @ rows[1] + e @ rows[2])
-    step = float(e @ rows[1]) / (d2 if d2 > 0.0 else float(rows[1] @ rows[1]))
+    |r(s) - point|^2, of at most max_step (path units: a sample spacing), kept within the path; rows: a (3, 3)
+    scratch for the path's rows (one is made if not given)."""
+    rows = np.empty((3, 3)) if rows is None else rows
+    path.eval_into(s, rows)
+    (x, y, z), (dx, dy, dz), (ddx, ddy, ddz) = rows.tolist()
+    ex, ey, ez = x - float(point[0]), y - float(point[1]), z - float(point[2])
+    speed2 = dx * dx + dy * dy + dz * dz
+    d2 = speed2 + (ex * ddx + ey * ddy + ez * ddz)
+    step = (ex * dx + ey * dy + ez * dz) / (d2 if d2 > 0.0 else speed2)
     return min(path.s_end, max(0.0, s - max(-max_step, min(max_step, step))))
 
 
@@ -165,14 +169,18 @@ def tool_errors(path: ToolPath, s_start: float, wrist: np.ndarray, R_tool: np.nd
                 samples: PathSamples | None = None) -> ToolErrors:
     """The errors of the module docstring for the actual wrist centres (n, 3) [m] and tool frames (n, 3, 3),
     the run starting at s_start; samples: the wrist path's (PathSamples(path) if not given)."""
+    rows = np.empty((3, 3))  # the paths' rows at one s, reused
     tracker = NearestTracker(samples if samples is not None else PathSamples(path), s_start)
     step = tracker.samples.s[1] - tracker.samples.s[0]
-    s = np.array([nearest_on_path(path, v, p, step) for v, p in zip(tracker.follow(wrist).tolist(), wrist)])
-    R_d = np.array([path.rotation(float(v)) for v in s]).reshape(-1, 3, 3)
+    s = [nearest_on_path(path, v, p, step, rows) for v, p in zip(tracker.follow(wrist).tolist(), wrist.tolist())]
+    R_d = np.array([path.rotation_rows(v) for v in s]).reshape(-1, 3, 3)
     angle = np.degrees(rotation_angles(np.einsum("nji,njk->nik", R_d, R_tool)))  # R_d^T R_actual
     tool, tip = path.tool, wrist + np.einsum("nij,j->ni", R_tool, np.asarray(path.offset))
     on_tool = NearestTracker(PathSamples(tool), s_start)
     step = on_tool.samples.s[1] - on_tool.samples.s[0]
-    gap = np.array([np.linalg.norm(p - tool.position(nearest_on_path(tool, v, p, step)))
-                    for v, p in zip(on_tool.follow(tip).tolist(), tip)])
+    gap = []
+    for v, p in zip(on_tool.follow(tip).tolist(), tip.tolist()):
+        tool.eval_into(nearest_on_path(tool, v, p, step, rows), rows)
+        gap.append(math.dist(p, rows[0].tolist()))
+    s, gap = np.array(s), np.array(gap)
     return ToolErrors(s, angle, gap)

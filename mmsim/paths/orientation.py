@@ -35,6 +35,11 @@ MAX_KEYFRAME_TURN_RAD = math.radians(170.0)
 _ZERO = (0.0, 0.0, 0.0)
 
 
+def unit(u) -> tuple:
+    """u / |u| (the same floats as `unit_with_derivatives`'s first)."""
+    return scale(1.0 / math.sqrt(dot(u, u)), u)
+
+
 def unit_with_derivatives(u, u1, u2) -> tuple[tuple, tuple, tuple]:
     """n = u / |u| and its first two derivatives, from u's: with L = |u|, L' = n.u', L'' = n'.u' + n.u'',
     n' = (u' - n L') / L and n'' = (u'' - 2 n' L' - n L'') / L (from n L = u differentiated twice)."""
@@ -62,6 +67,11 @@ class Orientation(abc.ABC):
     def frame(self, s: float, d) -> tuple[tuple, tuple, tuple]:
         """(R(s) as three rows, w(s) [rad per path unit], w'(s)); d: the rows r, r', r'', r''' of the path
         at s (four 3-sequences), or None when `uses_path` is False."""
+
+    def rotation(self, s: float, d) -> tuple:
+        """R(s) as three rows, the same floats as `frame`'s first, without the rates (less work: the run's
+        tool errors ask for R alone); d: as for `frame`, the rows r and r' enough."""
+        return self.frame(s, d)[0]
 
     def frame_into(self, s: float, d, R: np.ndarray, w: np.ndarray) -> None:
         """`frame` into numpy arrays: R (3, 3), w (2, 3) with the rows w, w'."""
@@ -94,13 +104,24 @@ class _FollowsThePath(Orientation):
     def _axes(self, d) -> tuple:
         """((x, x', x''), (z, z', z'')) of the frame before the roll."""
 
+    @abc.abstractmethod
+    def _unit_axes(self, d) -> tuple:
+        """(x, z) alone: the same floats as `_axes`'s."""
+
+    def _rows(self, x, y, z) -> tuple:
+        """The matrix whose columns are x, y, z, turned by the roll (a constant turn about z leaves w as it is)."""
+        return mat_mul(tuple(zip(x, y, z)), self._roll)
+
     def frame(self, s, d):
         (x, x1, x2), (z, z1, z2) = self._axes(d)
         y, y1 = cross(z, x), add(cross(z1, x), cross(z, x1))
         y2 = add(add(cross(z2, x), scale(2.0, cross(z1, x1))), cross(z, x2))
         w, w1 = frame_rates((x, y, z), (x1, y1, z1), (x2, y2, z2))
-        rows = tuple(zip(x, y, z))  # the matrix whose columns are x, y, z
-        return mat_mul(rows, self._roll), w, w1  # a constant turn about z leaves w as it is
+        return self._rows(x, y, z), w, w1
+
+    def rotation(self, s, d):
+        x, z = self._unit_axes(d)
+        return self._rows(x, cross(z, x), z)
 
 
 class TangentOrientation(_FollowsThePath):
@@ -108,10 +129,18 @@ class TangentOrientation(_FollowsThePath):
 
     def _axes(self, d):
         t, t1, t2 = unit_with_derivatives(d[1], d[2], d[3])
-        a = (t[2] * t[0], t[2] * t[1], t[2] * t[2] - 1.0)  # -e_z + t_z t
         a1 = add(scale(t1[2], t), scale(t[2], t1))
         a2 = add(add(scale(t2[2], t), scale(2.0 * t1[2], t1)), scale(t[2], t2))
-        return unit_with_derivatives(a, a1, a2), (t, t1, t2)
+        return unit_with_derivatives(_down(t), a1, a2), (t, t1, t2)
+
+    def _unit_axes(self, d):
+        t = unit(d[1])
+        return unit(_down(t)), t
+
+
+def _down(t) -> tuple:
+    """-e_z + t_z t: -e_z projected on the plane normal to the unit tangent t, times |..| (not unit)."""
+    return (t[2] * t[0], t[2] * t[1], t[2] * t[2] - 1.0)
 
 
 class NormalOrientation(_FollowsThePath):
@@ -134,10 +163,16 @@ class NormalOrientation(_FollowsThePath):
         a = sub(d1, scale(dot(d1, n), n))
         return math.sqrt(dot(a, a) / dot(d1, d1))
 
-    def _axes(self, d):
+    def _in_plane(self, v) -> tuple:
+        """v projected on the surface (its normal component taken away)."""
         n = self._n
-        a, a1, a2 = (sub(d[k], scale(dot(d[k], n), n)) for k in (1, 2, 3))
-        return unit_with_derivatives(a, a1, a2), self._z
+        return sub(v, scale(dot(v, n), n))
+
+    def _axes(self, d):
+        return unit_with_derivatives(self._in_plane(d[1]), self._in_plane(d[2]), self._in_plane(d[3])), self._z
+
+    def _unit_axes(self, d):
+        return unit(self._in_plane(d[1])), self._z[0]
 
 
 class KeyframeOrientation(Orientation):
@@ -184,18 +219,28 @@ class KeyframeOrientation(Orientation):
                                    tuple(a3.tolist()), float(h[i])))
         self._ends = tuple(tuple(map(tuple, R.tolist())) for R in (Rs[0], Rs[-1]))
 
-    def frame(self, s, d):
-        if s <= self.s[0] or s >= self.s[-1]:
-            return self._ends[0] if s <= self.s[0] else self._ends[1], _ZERO, _ZERO
+    def _inside(self, s) -> tuple:
+        """(R, u, E2, E3, the segment's a1, a2, a3, h) at s strictly between the first and the last keyframe."""
         i = bisect.bisect_right(self.s, s) - 1
         R0, a1, a2, a3, h = self._segments[i]
         u = (s - self.s[i]) / h
         v = 1.0 - u
         b = (1.0 - v * v * v, u * u * (3.0 - 2.0 * u), u * u * u)
+        E1, E2, E3 = exp_rows(scale(b[0], a1)), exp_rows(scale(b[1], a2)), exp_rows(scale(b[2], a3))
+        return mat_mul(mat_mul(mat_mul(R0, E1), E2), E3), u, E2, E3, a1, a2, a3, h
+
+    def rotation(self, s, d):
+        if s <= self.s[0] or s >= self.s[-1]:
+            return self._ends[0] if s <= self.s[0] else self._ends[1]
+        return self._inside(s)[0]
+
+    def frame(self, s, d):
+        if s <= self.s[0] or s >= self.s[-1]:
+            return self._ends[0] if s <= self.s[0] else self._ends[1], _ZERO, _ZERO
+        R, u, E2, E3, a1, a2, a3, h = self._inside(s)
+        v = 1.0 - u
         b1 = (3.0 * v * v, 6.0 * u * v, 3.0 * u * u)  # db/du
         b2 = (-6.0 * v, 6.0 - 12.0 * u, 6.0 * u)  # d2b/du2
-        E1, E2, E3 = exp_rows(scale(b[0], a1)), exp_rows(scale(b[1], a2)), exp_rows(scale(b[2], a3))
-        R = mat_mul(mat_mul(mat_mul(R0, E1), E2), E3)
         E2a1 = mat_t_vec(E2, a1)
         v1, v2 = mat_t_vec(E3, E2a1), mat_t_vec(E3, a2)
         v1d = add(scale(-b1[2], cross(a3, v1)), scale(-b1[1], mat_t_vec(E3, cross(a2, E2a1))))

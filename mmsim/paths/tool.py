@@ -54,6 +54,14 @@ class ToolPath(Path):
         out[1] = sub(rows[1], w0o)
         out[2] = sub(rows[2], add(cross(w1, o), cross(w0, w0o)))
 
+    def rotation_rows(self, s: float) -> tuple:
+        """R(s) as three rows: `pose`'s, without the rates (nor the third derivative they need)."""
+        rows = None
+        if self.orientation.uses_path:
+            self.tool.eval_into(s, self._d)
+            rows = self._d.tolist()
+        return self.orientation.rotation(s, rows)
+
     def rotation(self, s: float) -> np.ndarray:
         """R(s), (3, 3)."""
-        return np.array(self.pose(s)[1])
+        return np.array(self.rotation_rows(s))

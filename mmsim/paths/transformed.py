@@ -126,18 +126,30 @@ class TransformedOrientation(Orientation):
     def __repr__(self) -> str:
         return f"TransformedOrientation({self.inner!r}, {self.motion!r})"
 
-    def frame(self, s, d):
+    def _inner_rows(self, d):
+        """The rows of the path `inner` was made for: Q^T (r - b), Q^T d (Q's columns dotted with the row)."""
+        if not self.uses_path:
+            return d
         q00, q01, q10, q11 = self._q
-        if self.uses_path:  # Q^T (x, y): Q's columns dotted with the row
-            (x, y, z), rows = d[0], d[1:]
-            x, y = x - self._b[0], y - self._b[1]
-            d = [(q00 * x + q10 * y, q01 * x + q11 * y, z),
-                 *((q00 * a + q10 * b, q01 * a + q11 * b, c) for a, b, c in rows)]
-        (r0, r1, r2), w0, w1 = self.inner.frame(s, d)
-        flip = self._det  # S's middle entry: -1 when mirrored, the same sign as det T
-        rows = ((q00 * r0[0] + q01 * r1[0], flip * (q00 * r0[1] + q01 * r1[1]), q00 * r0[2] + q01 * r1[2]),
+        (x, y, z), rows = d[0], d[1:]
+        x, y = x - self._b[0], y - self._b[1]
+        return [(q00 * x + q10 * y, q01 * x + q11 * y, z),
+                *((q00 * a + q10 * b, q01 * a + q11 * b, c) for a, b, c in rows)]
+
+    def _moved(self, R) -> tuple:
+        """T R S as three rows."""
+        q00, q01, q10, q11 = self._q
+        (r0, r1, r2), flip = R, self._det  # S's middle entry: -1 when mirrored, the same sign as det T
+        return ((q00 * r0[0] + q01 * r1[0], flip * (q00 * r0[1] + q01 * r1[1]), q00 * r0[2] + q01 * r1[2]),
                 (q10 * r0[0] + q11 * r1[0], flip * (q10 * r0[1] + q11 * r1[1]), q10 * r0[2] + q11 * r1[2]),
                 (r2[0], flip * r2[1], r2[2]))
+
+    def rotation(self, s, d):
+        return self._moved(self.inner.rotation(s, self._inner_rows(d)))
+
+    def frame(self, s, d):
+        q00, q01, q10, q11 = self._q
+        R, w0, w1 = self.inner.frame(s, self._inner_rows(d))
         k = self._det
-        return (rows, (k * (q00 * w0[0] + q01 * w0[1]), k * (q10 * w0[0] + q11 * w0[1]), k * w0[2]),
+        return (self._moved(R), (k * (q00 * w0[0] + q01 * w0[1]), k * (q10 * w0[0] + q11 * w0[1]), k * w0[2]),
                 (k * (q00 * w1[0] + q01 * w1[1]), k * (q10 * w1[0] + q11 * w1[1]), k * w1[2]))
