@@ -725,3 +725,88 @@ def test_a_drawn_orientation_gain_too_fast_for_the_control_period_is_infeasible(
     assert [r["verdict"]["status"] for r in rows] == ["infeasible", "incomplete", "incomplete"]
     assert rows[0]["verdict"]["reason"].startswith("tool.k_O: k_O * rates.ctrl_dt must be < 1")
     assert rows[1]["max_orientation_error_deg"] > rows[2]["max_orientation_error_deg"] > 0.0
+
+
+PUSHED = INFEASIBLE.replace("margin = 0.0005", "margin = 0.005").replace("[sweep]\n", """
+[start]
+base = [0.0, 0.0, 179.0]
+
+[[disturbances]]
+type = "push"
+body = "base"
+force = [0.0, 40.0, 0.0]
+start = 0.1
+end = 0.3
+
+[[disturbances]]
+type = "odometry_noise"
+sigma_xy = 0.01
+sigma_yaw_deg = 1.0
+bias = [0.0, 0.0, 10.0]
+start = 0.0
+end = 1.0
+
+[[obstacles]]
+name = "box"
+center = [3.0, 1.0, 0.2]
+half_size = [0.1, 0.1, 0.2]
+start = 0.5
+end = 2.0
+
+[sweep]
+""")
+
+
+@pytest.mark.parametrize("sweep, push_N, field", [
+    ("disturbance_magnitude_scale = [300.0, 300.0]", 40.0, "disturbances[0].force"),  # 12 kN: a file may push 10
+    ("disturbance_magnitude_scale = [1e300, 1e300]", 40.0, "disturbances[0].force"),
+    ("disturbance_magnitude_scale = [2e5, 2e5]", 1e-6, "disturbances[1].sigma_xy"),  # 2 km of noise: a file, 1 km
+    ("disturbance_magnitude_scale = [400.0, 400.0]", 1e-6, "disturbances[1].sigma_yaw_deg"),  # 400 deg: 360
+    ("disturbance_shift = 1e300", 40.0, ("disturbances[0].start", "disturbances[1].start", "obstacles[0].start")),
+    ("ctrl_dt = [0.001, 1e16]", 40.0, "rates.ctrl_dt"),  # more steps than numpy's integers hold: drawn all the same
+    ("ctrl_dt = [0.001, 1e300]", 40.0, "rates.ctrl_dt"),
+])
+def test_a_drawn_window_or_magnitude_the_loader_would_refuse_is_infeasible(sweep, push_N, field):
+    """What a trial moves and scales (the windows, the pushes' forces, the noise) is held to the loader's bounds
+    as a file's values are: the trial is infeasible with the field named, not run (before, a 12 kN push ran,
+    1e300 faulted in MuJoCo, and a ctrl_dt range past 2^63 steps was a traceback)."""
+    sc = parse_scenario(PUSHED.replace("force = [0.0, 40.0, 0.0]", f"force = [0.0, {push_N}, 0.0]") + sweep + "\n",
+                        "pushed.toml")
+    trials = draw_trials(sc, 4, SEED)
+    rows = run_trials(sc, trials, duration=0.2, workers=1)
+    fields = (field,) if isinstance(field, str) else field
+    for trial, row in zip(trials, rows):
+        run = apply_trial(sc, trial)
+        if "shift" in sweep and max(w.start for w in run.disturbances + run.obstacles) <= 1e8:
+            assert row["verdict"]["status"] == "incomplete", row["verdict"]  # every window shifted back: it runs
+            continue
+        assert row["verdict"]["status"] == "infeasible", row["verdict"]
+        assert row["verdict"]["reason"].startswith(tuple(f"{f}: " for f in fields)), row["verdict"]["reason"]
+        assert row["sim_time_s"] == 0.0
+    json.dumps(rows, allow_nan=False)
+
+
+@pytest.mark.parametrize("half_width_deg", [90.0, 1e12, 1e300])
+def test_a_drawn_yaw_is_a_direction_as_a_files_yaw_is(half_width_deg):
+    """The start yaw and a scaled odometry bias's yaw are reduced to [-180, 180] deg, as the loader reads a
+    file's (before, a yaw offset of 1e300 deg faulted every trial at t = 0); one already there is kept to the
+    bit."""
+    sc = parse_scenario(PUSHED.replace("force = [0.0, 40.0, 0.0]", "force = [0.0, 0.001, 0.0]")
+                        + f"base_offset_yaw_deg = {half_width_deg}\ndisturbance_magnitude_scale = [40.0, 40.0]\n",
+                        "pushed.toml")
+    yaw0 = sc.start.base_pose[2]
+    for trial in draw_trials(sc, 8, SEED):
+        run = apply_trial(sc, trial)
+        yaw = run.start.base_pose[2]
+        assert -math.pi <= yaw <= math.pi
+        raw = yaw0 + trial.base_offset[2]
+        if -math.pi <= raw <= math.pi:
+            assert yaw == raw
+        elif abs(raw) < 1e3:  # the same direction (far beyond, float(2 pi)'s rounding shifts it: any direction)
+            assert math.cos(yaw) == pytest.approx(math.cos(raw), abs=1e-9)
+            assert math.sin(yaw) == pytest.approx(math.sin(raw), abs=1e-9)
+        bias_yaw = run.disturbances[1].bias[2]
+        assert -math.pi <= bias_yaw <= math.pi  # 40 x 10 deg = 400 deg: 40 deg
+        assert bias_yaw == pytest.approx(math.radians(40.0))
+    rows = run_trials(sc, draw_trials(sc, 2, SEED), duration=0.2, workers=1)
+    assert [r["verdict"]["status"] for r in rows] == ["incomplete", "incomplete"], [r["verdict"] for r in rows]

@@ -192,7 +192,7 @@ _DISTURBANCE_KEYS: dict[str, tuple[tuple[str, ...], Callable]] = {
 
 def _force(t: Table) -> tuple[float, float, float]:
     force = t.vec("force", 3)
-    magnitude = math.sqrt(sum(f * f for f in force))
+    magnitude = math.hypot(*force)
     if magnitude > MAX_FORCE_N:
         t.fail("force", f"is {magnitude:.4g} N; at most {MAX_FORCE_N:g} N (far beyond what any of the robot's "
                         "actuators resists)")
@@ -246,9 +246,9 @@ def _sweep(t: Table, rates: Rates, has_tool: bool) -> Sweep:
 
 
 def check_values(scenario: Scenario) -> None:
-    """The loader's own checks of [rates], [gains], [guard], [tool]'s k_O and the path's speed on a scenario's
-    values, as if a file had given them (a sweep's drawn trial): ScenarioError naming the field (`gains.k_A`,
-    ...)."""
+    """The loader's own checks of [rates], [gains], [guard], [tool]'s k_O, the path's speed, and the bounds
+    on the disturbances and the obstacles, on a scenario's values, as if a file had given them
+    (a sweep's drawn trial): ScenarioError naming the field (`gains.k_A`, `disturbances[0].force`, ...)."""
     source = scenario.source or f"scenario {scenario.name!r}"
 
     def table(prefix: str, values: object) -> Table:
@@ -262,6 +262,29 @@ def check_values(scenario: Scenario) -> None:
                                                 f"{tool.k_O} * {rates.ctrl_dt} = {tool.k_O * rates.ctrl_dt:.3g}")
     if scenario.path.min_horizontal_speed() <= MIN_HORIZONTAL_SPEED:
         raise ScenarioError(source, "path", "the path's horizontal speed |(dx/ds, dy/ds)| vanishes somewhere")
+    _check_windows(source, scenario)
+
+
+def _check_windows(source: str, scenario: Scenario) -> None:
+    """The loader's bounds on the disturbances and the obstacles (what a sweep's trial moves and scales), on
+    their values (the start pose's distance is `mmsim.scenario.feasibility`'s)."""
+    for prefix, item in ([(f"disturbances[{i}]", d) for i, d in enumerate(scenario.disturbances)]
+                         + [(f"obstacles[{i}]", ob) for i, ob in enumerate(scenario.obstacles)]):
+        if not item.start <= MAX_DURATION_S:
+            raise ScenarioError(source, f"{prefix}.start", f"must be <= {MAX_DURATION_S:g} s, got {item.start} s")
+        if isinstance(item, Push):
+            magnitude = math.hypot(*item.force)
+            if not magnitude <= MAX_FORCE_N:
+                raise ScenarioError(source, f"{prefix}.force", f"is {magnitude:.4g} N; at most {MAX_FORCE_N:g} N")
+        elif isinstance(item, OdometryNoise):
+            if not item.sigma_xy <= MAX_SIGMA_XY_M:
+                raise ScenarioError(source, f"{prefix}.sigma_xy",
+                                    f"must be <= {MAX_SIGMA_XY_M:g} m, got {item.sigma_xy}")
+            if not item.sigma_yaw <= math.radians(MAX_SIGMA_YAW_DEG):
+                raise ScenarioError(source, f"{prefix}.sigma_yaw_deg", f"must be <= {MAX_SIGMA_YAW_DEG:g}, got "
+                                                                      f"{math.degrees(item.sigma_yaw):.6g}")
+            if not all(math.isfinite(b) for b in item.bias):
+                raise ScenarioError(source, f"{prefix}.bias", f"must be finite numbers, got {item.bias}")
 
 
 # --- entry points ---------------------------------------------------------------------------------

@@ -22,6 +22,7 @@ from mmsim.scenario.types import ActuatorWeakness, Disturbance, Obstacle, Odomet
 
 MIN_WINDOW_S = 0.1  # [s] a scaled disturbance window is never shorter than this
 SEED_BOUND = 2**31  # trial run seeds are drawn from [0, SEED_BOUND)
+_INT64_STEPS = 2**62  # a ctrl_dt range of more physics steps than this is drawn in floats
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,10 +87,21 @@ def _draw_parameters(scenario: Scenario, trial_stream: np.random.SeedSequence) -
         rng = np.random.default_rng(np.random.SeedSequence(trial_stream.entropy, spawn_key=key))
         if name == "ctrl_dt":
             sim_dt = scenario.rates.sim_dt
-            drawn.append((name, int(rng.integers(*control_steps(lo, hi, sim_dt), endpoint=True)) * sim_dt))
+            n_lo, n_hi = control_steps(lo, hi, sim_dt)
+            if n_hi < _INT64_STEPS:
+                n = int(rng.integers(n_lo, n_hi, endpoint=True))
+            else:  # beyond numpy's integers (periods the loader refuses, the trial infeasible): drawn as a float
+                n = math.floor(rng.uniform(n_lo, float(n_hi) + 1.0))
+            drawn.append((name, n * sim_dt))
         else:
             drawn.append((name, float(rng.uniform(lo, hi))))
     return tuple(drawn)
+
+
+def _direction(angle: float) -> float:
+    """The same direction in [-pi, pi] [rad], as the loader reads a file's angles (a yaw of 1e12 degrees is a
+    yaw); an angle already there is kept to the last bit."""
+    return angle if -math.pi <= angle <= math.pi else math.remainder(angle, 2.0 * math.pi)
 
 
 def _window(start: float, end: float, shift: float | None, scale: float | None) -> tuple[float, float]:
@@ -107,8 +119,9 @@ def _scaled(d: Disturbance, m: float | None) -> Disturbance:
     if isinstance(d, Push):
         return dataclasses.replace(d, force=tuple(m * f for f in d.force))
     if isinstance(d, OdometryNoise):
+        bx, by, byaw = d.bias
         return dataclasses.replace(d, sigma_xy=m * d.sigma_xy, sigma_yaw=m * d.sigma_yaw,
-                                   bias=tuple(m * b for b in d.bias))
+                                   bias=(m * bx, m * by, _direction(m * byaw)))
     if isinstance(d, ActuatorWeakness):
         missing = min(1.0, max(0.0, m * (1.0 - d.fraction)))
         return dataclasses.replace(d, fraction=1.0 - missing)
@@ -127,7 +140,7 @@ def apply_trial(scenario: Scenario, trial: Trial) -> Scenario:
     x, y, yaw = st.base_pose
     dx, dy, dyaw = trial.base_offset
     reference = st.base_reference if st.base_reference is not None else (x, y)
-    start = dataclasses.replace(st, base_pose=(x + dx, y + dy, yaw + dyaw), base_reference=reference)
+    start = dataclasses.replace(st, base_pose=(x + dx, y + dy, _direction(yaw + dyaw)), base_reference=reference)
     n_d = len(scenario.disturbances)
     n_w = n_d + len(scenario.obstacles)
     if (len(trial.window_shift), len(trial.window_scale), len(trial.magnitude_scale)) != (n_w, n_w, n_d):
