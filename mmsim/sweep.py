@@ -121,10 +121,10 @@ def aggregate(rows: Sequence[dict]) -> dict:
 
     verdicts = [row_verdict(r) for r in rows]
     counts = {status: sum(1 for v in verdicts if v.status == status)
-              for status in ("violated", "fault", "incomplete", "infeasible")}
+              for status in ("violated", "fault", "controller_error", "incomplete", "infeasible")}
     return {"violating_trials": sum(1 for r in rows if r["violations"]),
-            "faulted_trials": counts["fault"], "incomplete_trials": counts["incomplete"],
-            "infeasible_trials": counts["infeasible"],
+            "faulted_trials": counts["fault"], "controller_error_trials": counts["controller_error"],
+            "incomplete_trials": counts["incomplete"], "infeasible_trials": counts["infeasible"],
             "completed_trials": sum(1 for r in rows if r["completed"]),
             "min_margin_m": min(finite("min_margin_m"), default=None),
             "worst_max_rho_A_m": max(finite("max_rho_A_m"), default=None),

@@ -16,7 +16,7 @@ from mmsim.control.api import Command, Controller, Tick
 from mmsim.paths import Line
 from mmsim.scenario.types import Scenario
 from mmsim.sim.runner import Runner
-from mmsim.sweep import draw_trials, run_trials
+from mmsim.sweep import aggregate, draw_trials, run_trials
 from mmsim.testing import assert_holds
 
 from support import HOME_WRIST
@@ -172,6 +172,9 @@ def test_a_sweep_gives_the_failing_trial_its_verdict_and_goes_on():
     assert any(s == "controller_error" for _, s in statuses.values())
     failed = [r for r in rows if r["verdict"]["status"] == "controller_error"]
     assert all("even seeds fail" in r["verdict"]["reason"] and r["controller_error"]["traceback"] for r in failed)
+    totals = aggregate(rows)  # the totals count them (they were in no total before)
+    assert totals["controller_error_trials"] == len(failed)
+    assert sum(totals[f"{k}_trials"] for k in ("faulted", "controller_error", "incomplete", "infeasible")) == len(rows)
 
 
 def test_assert_holds_fails_with_the_reason_and_hides_its_own_frame():
@@ -181,3 +184,16 @@ def test_assert_holds_fails_with_the_reason_and_hides_its_own_frame():
     assert "controller_error" in str(info.value) and "ZeroDivisionError" in str(info.value)
     frames = [f for f in info.traceback if f.name == "assert_holds"]
     assert frames and all(f.ishidden(info) for f in frames)  # pytest leaves mmsim's frame out of the report
+
+
+def test_the_sweeps_totals_line_counts_the_controller_errors(tmp_path, capsys):
+    module = tmp_path / "broken.py"
+    module.write_text(textwrap.dedent(USER_CONTROLLER))
+    scenario = tmp_path / "s.toml"
+    scenario.write_text('duration = 1\n[path]\ntype = "line"\nstart = [0.55, -0.15, 0.95]\nend = [3, -0.15, 0.95]\n')
+    out = tmp_path / "t.json"
+    code = main(["sweep", str(scenario), "--trials", "2", "--workers", "1", "--controller", f"{module}:Broken",
+                 "--out", str(out)])
+    assert code == 3
+    assert "2 trials, 0 violating, 0 faulted, 2 controller errors, 0 incomplete" in capsys.readouterr().out
+    assert json.loads(out.read_text())["aggregate"]["controller_error_trials"] == 2

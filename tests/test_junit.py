@@ -45,6 +45,21 @@ class CtrlC(Fold):
         if observation.t >= 0.1:
             raise KeyboardInterrupt
         return super().step(observation)
+
+
+RUNS = []
+
+
+class CtrlCInTheSecondRun(Fold):
+    """Folds the arm in its first run; Ctrl-C at t = 0.1 s in the second (the runs of one process)."""
+
+    def reset(self, observation):
+        RUNS.append(observation.t)
+
+    def step(self, observation):
+        if len(RUNS) >= 2 and observation.t >= 0.1:
+            raise KeyboardInterrupt
+        return super().step(observation)
 '''
 
 
@@ -131,6 +146,27 @@ def test_sweep_reports_a_case_a_trial(files):
             "system-out").text
     props = properties(report, "swept sweep")
     assert props["aggregate.violating_trials"] == "2" and props["n_trials"] == "2" and props["sweep.base_offset_xy_m"] == "0.01"
+
+
+def test_an_interrupted_sweep_reports_the_trials_it_did_not_finish_as_skipped(files, capsys):
+    """Still a case a trial: the finished one with its outcome, the one interrupted and those never begun
+    skipped (before, they had no case at all)."""
+    swept = write(files.folder, "swept", "duration = 1.5\n" + LINE + "[sweep]\nbase_offset_xy = 0.01\n")
+    report, out = files.folder / "report.xml", files.folder / "trials.json"
+    code = main(["sweep", str(swept), "--trials", "4", "--workers", "1", "--controller",
+                 f"{files.folder / 'ctrl.py'}:CtrlCInTheSecondRun", "--out", str(out), "--junit", str(report)])
+    assert code == 130
+    SCHEMA.validate(str(report))
+    table = json.loads(out.read_text())
+    assert [r["index"] for r in table["trials"]] == [0] and table["unfinished_trials"] == [1, 2, 3]
+    tc = cases(report)
+    assert list(tc) == ["trial 0", "trial 1", "trial 2", "trial 3"]
+    assert tc["trial 0"].find("failure").get("type") == "violated"
+    for name in ("trial 1", "trial 2", "trial 3"):
+        assert tc[name].find("skipped").get("message") == "not run to the end: the sweep was interrupted"
+    root = ET.parse(report).getroot()
+    suite = root if root.tag == "testsuite" else root.find("testsuite")
+    assert (suite.get("tests"), suite.get("failures"), suite.get("skipped")) == ("4", "1", "3")
 
 
 @pytest.mark.parametrize("command", [["check"], ["sweep", "--trials", "1"]])

@@ -107,9 +107,11 @@ def sweep(args: argparse.Namespace) -> int:
         return "n/a" if x is None else f"{x:.3f} m"
 
     not_run = f"{totals['infeasible_trials']} infeasible (not run), " if totals["infeasible_trials"] else ""
+    raised = totals["controller_error_trials"]
+    raised = f"{raised} controller error{'s' if raised != 1 else ''}, " if raised else ""
     print("\n".join(format_table(rows)))
     print(f"{scenario.name} [{args.controller}, ik {args.ik}], seed {args.seed}: {len(rows)} trials, "
-          f"{totals['violating_trials']} violating, {totals['faulted_trials']} faulted, "
+          f"{totals['violating_trials']} violating, {totals['faulted_trials']} faulted, {raised}"
           f"{totals['incomplete_trials']} incomplete, {not_run}{totals['completed_trials']} completed; min margin "
           f"{mm(totals['min_margin_m'])}, worst rho_A {m(totals['worst_max_rho_A_m'])}, rho_B "
           f"{m(totals['worst_max_rho_B_m'])}, path error {mm(totals['worst_max_path_error_m'])}; {wall:.1f} s wall")

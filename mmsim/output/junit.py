@@ -146,8 +146,13 @@ def sweep_suite(payload: dict) -> Suite:
     for row in payload["trials"]:
         v = row["verdict"]
         failed = v["status"] != "ok"
-        cases.append(Case(f"trial {row['index']}", f"mmsim.sweep.{name}", row["wall_time_s"],
-                          v["status"] if failed else None, v["reason"] if failed else None, output=_trial_output(row)))
+        cases.append((row["index"], Case(f"trial {row['index']}", f"mmsim.sweep.{name}", row["wall_time_s"],
+                                         v["status"] if failed else None, v["reason"] if failed else None,
+                                         output=_trial_output(row))))
+    for index in payload.get("unfinished_trials", ()):  # an interrupted sweep's: skipped, still a case a trial
+        cases.append((index, Case(f"trial {index}", f"mmsim.sweep.{name}", 0.0, skipped=True,
+                                  message="not run to the end: the sweep was interrupted")))
+    cases = [case for _, case in sorted(cases, key=lambda item: item[0])]
     scalars = {k: v for k, v in payload.items() if not isinstance(v, (Mapping, list)) and k != "source"}
     properties = (flatten(scalars) + flatten(payload["aggregate"], "aggregate.") + flatten(payload["sweep"], "sweep.")
                   + [("windows", json.dumps(payload["windows"]))])

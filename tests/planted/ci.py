@@ -51,4 +51,7 @@ PLANTS = [
     Plant("the closing line counts every scenario run as held", "mmsim/cli/check_command.py",
           "n, held = len(names), sum(o.held for o in outcomes)", "n, held = len(names), len(outcomes)",
           (f"{JUNIT}::test_the_closing_line_names_each_scenario_that_did_not_hold",)),
+    Plant("an interrupted sweep's report without the trials it did not finish", "mmsim/output/junit.py",
+          '    for index in payload.get("unfinished_trials", ()):', "    for index in ():",
+          ("tests/test_junit.py::test_an_interrupted_sweep_reports_the_trials_it_did_not_finish_as_skipped",)),
 ]

@@ -87,4 +87,8 @@ PLANTS = [
     Plant("a control period's steps drawn past numpy's integers", "mmsim/scenario/trials.py",
           "            if n_hi < _INT64_STEPS:", "            if True:",
           (f"{SWEEP}::test_a_drawn_window_or_magnitude_the_loader_would_refuse_is_infeasible",)),
+    Plant("a sweep's totals without its controller errors", "mmsim/sweep.py",
+          '"controller_error_trials": counts["controller_error"]', '"controller_error_trials": 0',
+          ("tests/test_controller_failures.py::test_a_sweep_gives_the_failing_trial_its_verdict_and_goes_on",
+           "tests/test_controller_failures.py::test_the_sweeps_totals_line_counts_the_controller_errors")),
 ]
