@@ -11,7 +11,9 @@ and their subfolders. It is run and judged as `mmsim check` runs and judges it (
 scenario's [check] table, with the `--mmsim-*` options in its place where given. A run that does not hold
 fails with its status and reason as the whole report; a file that does not load fails with its one line.
 With `--mmsim-artifacts DIR`, a scenario that does not hold leaves its rerun recording `DIR/<file name>.rrd`
-and the paper's Figures 3 and 4 `DIR/<file name>.png` (every run is recorded; a held one's file is deleted).
+and the paper's Figures 3 and 4 `DIR/<file name>.png` (every run is recorded; a held one's file is deleted);
+files of one name in different folders keep their folders below the one they share (`DIR/a/line.rrd`,
+`DIR/b/line.rrd`). The test's report lists the two in its section "mmsim artifacts".
 
 This module imports nothing heavier than pytest until it is asked for, so a pytest run that does not ask
 pays nothing for it.
@@ -32,6 +34,7 @@ from mmsim.errors import MmsimError
 
 PLUGIN = "mmsim-scenarios"  # the name the active part is registered under
 MARKER = "mmsim"
+ARTIFACTS = "mmsim artifacts"  # the report section that lists a scenario's recording and plot
 
 
 def _number(minimum: float, inclusive: bool):
@@ -153,6 +156,20 @@ class Scenarios:
             return ScenarioFile.from_parent(parent, path=file_path)
         return None
 
+    def pytest_collection_modifyitems(self, items: list[pytest.Item]) -> None:
+        """Each scenario's artifacts' name below DIR: its file's name, or, for files of one name, their paths
+        below the folder they share (the same in every xdist worker: it depends on the collection alone)."""
+        by_stem: dict[str, list[ScenarioItem]] = {}
+        for item in items:
+            if isinstance(item, ScenarioItem):
+                by_stem.setdefault(item.path.stem, []).append(item)
+        for stem, same in by_stem.items():
+            paths = {item.path.resolve() for item in same}
+            common = Path(os.path.commonpath([p.parent for p in paths])) if len(paths) > 1 else None
+            for item in same:
+                item.artifact = (Path(stem) if common is None
+                                 else item.path.resolve().relative_to(common).with_suffix(""))
+
     def run(self, item: ScenarioItem) -> None:
         """Load, run and judge the item's scenario; DidNotHold (or MmsimError) when it does not hold."""
         from mmsim.scenario.loader import load_scenario
@@ -189,9 +206,9 @@ class Scenarios:
             from mmsim.output.plotting import plot_result
 
             pending.commit()
-            plot = self.artifacts / f"{item.path.stem}.png"
+            plot = Path(pending.path).with_suffix(".png")
             plot_result(outcome.result, scenario, str(plot))
-            print(f"artifacts: {pending.path}, {plot}")
+            item.add_report_section("call", ARTIFACTS, f"{pending.path}\n{plot}")  # shown with the failure
         raise DidNotHold(f"{outcome.failure}: {outcome.reason}")
 
     def _recording(self, item: ScenarioItem):
@@ -199,7 +216,9 @@ class Scenarios:
         from mmsim.output.files import PendingFile
         from mmsim.output.recording import make_recorder
 
-        pending = PendingFile(self.artifacts / f"{item.path.stem}.rrd")
+        rrd = self.artifacts / f"{item.artifact}.rrd"
+        rrd.parent.mkdir(parents=True, exist_ok=True)
+        pending = PendingFile(rrd)
         try:
             return pending, make_recorder(rrd=pending.tmp, spawn=False, connect=None)
         except BaseException:
@@ -209,8 +228,8 @@ class Scenarios:
     def pytest_terminal_summary(self, terminalreporter) -> None:
         if self.artifacts is None:
             return
-        failed = [r for r in terminalreporter.stats.get("failed", []) if MARKER in r.keywords
-                  and (self.artifacts / f"{r.nodeid.rpartition('::')[2]}.rrd").is_file()]
+        failed = [r for r in terminalreporter.stats.get("failed", [])
+                  if MARKER in r.keywords and any(ARTIFACTS in title for title, _ in r.sections)]
         if failed:
             n = len(failed)
             terminalreporter.write_line(f"mmsim: the recordings and plots of the {n} scenario{'s' * (n != 1)} that "
@@ -234,6 +253,7 @@ class ScenarioItem(pytest.Item):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.add_marker(MARKER)
+        self.artifact = Path(self.path.stem)  # below --mmsim-artifacts DIR, without the suffix (see the plugin)
 
     def runtest(self) -> None:
         self.config.pluginmanager.get_plugin(PLUGIN).run(self)

@@ -166,6 +166,9 @@ def outputs_imported():
     """rerun and matplotlib imported in this process: an inline run then keeps them (pytester drops the modules
     a run imports), and matplotlib finds its font cache before pytester points HOME at an empty folder."""
     import matplotlib.font_manager  # noqa: F401
+    import matplotlib.backends.backend_agg  # noqa: F401  (the plot's own imports, made inside its function)
+    import matplotlib.figure  # noqa: F401
+    import matplotlib.patches  # noqa: F401
 
     import mmsim.output.plotting  # noqa: F401
     import mmsim.output.recording  # noqa: F401
@@ -196,3 +199,23 @@ def test_under_xdist_in_a_fresh_process(pytester, monkeypatch):
     result.assert_outcomes(passed=1, failed=1)
     result.stdout.fnmatch_lines(["*created: 2/2 workers*", "violated: the wrist left the workspace at t = *",
                                  "FAILED scen/fold.toml::fold*"])
+
+
+def test_files_of_one_name_in_two_folders_keep_both_recordings(outputs_imported, pytester, monkeypatch):
+    """Two failing `fold.toml`s (and one with `::` in its name): each leaves its own recording and plot, below
+    the folders the files do not share, and the closing line counts every one (before, one overwrote the other
+    and the line counted a `::` name out)."""
+    pytester.makepyfile(fold=FOLD)
+    fold = SCENARIOS["fold"].replace("../fold.py", "../../fold.py")
+    for sub in ("a", "b"):
+        pytester.path.joinpath("scen", sub).mkdir(parents=True)
+        (pytester.path / "scen" / sub / "fold.toml").write_text(fold)
+    (pytester.path / "scen" / "a" / "x::y.toml").write_text(fold)
+    monkeypatch.delenv("RUST_LOG", raising=False)
+    result = pytester.runpytest("--mmsim", "scen", "--mmsim-artifacts", "art", *QUIET)
+    result.assert_outcomes(failed=3)
+    result.stdout.fnmatch_lines(["*mmsim artifacts*", "mmsim: the recordings and plots of the 3 scenarios that "
+                                 "did not hold are in *art/"])
+    art = pytester.path / "art"
+    assert sorted(str(p.relative_to(art)) for p in art.rglob("*.*")) == [
+        "a/fold.png", "a/fold.rrd", "b/fold.png", "b/fold.rrd", "x::y.png", "x::y.rrd"]

@@ -54,4 +54,7 @@ PLANTS = [
     Plant("an interrupted sweep's report without the trials it did not finish", "mmsim/output/junit.py",
           '    for index in payload.get("unfinished_trials", ()):', "    for index in ():",
           ("tests/test_junit.py::test_an_interrupted_sweep_reports_the_trials_it_did_not_finish_as_skipped",)),
+    Plant("the plugin's artifacts named by the file's name alone", "mmsim/pytest_plugin.py",
+          "                item.artifact = (Path(stem) if common is None", "                item.artifact = (Path(stem) if True",
+          ("tests/test_pytest_plugin.py::test_files_of_one_name_in_two_folders_keep_both_recordings",)),
 ]
