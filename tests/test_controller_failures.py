@@ -9,6 +9,7 @@ import json
 import math
 import textwrap
 
+import numpy as np
 import pytest
 
 from mmsim.cli import main
@@ -55,6 +56,15 @@ def _raise(exc):
     return method
 
 
+class _Unreadable(Exception):
+    def __str__(self):
+        raise ValueError("no message")
+
+
+class _OwnBaseException(BaseException):
+    """Not an Exception: what a user's code may still raise."""
+
+
 # name: (the controller class, the status, fragments of the reason)
 CASES = {
     "raises_in_step": (_make("RaisesInStep", answer=lambda: 1 / 0), "controller_error",
@@ -82,10 +92,36 @@ CASES = {
     "a_string_in_the_telemetry": (_make("WordyTelemetry", answer=lambda: Tick(STILL, (1.0, "two"))), "controller_error",
                                   ("WordyTelemetry", "telemetry b that is a str, not a number", "t = 0.200 s")),
     "telemetry_too_large_for_a_float": (_make("HugeTelemetry", answer=lambda: Tick(STILL, (10**400, 2.0))),
-                                        "controller_error", ("HugeTelemetry", "telemetry a that is a int")),
+                                        "controller_error", ("HugeTelemetry", "telemetry a that is an int too large for a float")),
     "a_speed_too_large_for_a_float": (_make("HugeSpeed", answer=lambda: Tick(Command(10**400, 0.0, (0.0,) * 6),
                                                                               (1.0, 2.0))),
-                                      "controller_error", ("HugeSpeed", "v_B is a int, not a number")),
+                                      "controller_error", ("HugeSpeed", "v_B is an int too large for a float")),
+    "telemetry_none": (_make("NoTelemetry", answer=lambda: Tick(STILL, None)), "controller_error",
+                       ("NoTelemetry", "telemetry that is None, not a tuple of 2 numbers", "t = 0.200 s")),
+    "telemetry_a_generator": (_make("GeneratedTelemetry", answer=lambda: Tick(STILL, (v for v in (1.0, 2.0)))),
+                              "controller_error", ("GeneratedTelemetry", "telemetry that is a generator")),
+    "q_dot_a_generator": (_make("GeneratedRates", answer=lambda: Tick(Command(0.0, 0.0, (v for v in (0.0,) * 6)),
+                                                                      (1.0, 2.0))),
+                          "controller_error", ("GeneratedRates", "q_dot is a generator, not 6 joint rates")),
+    "q_dot_a_column": (_make("ColumnRates", answer=lambda: Tick(Command(0.1, 0.0, np.zeros((6, 1))), (1.0, 2.0))),
+                       "controller_error", ("ColumnRates", "qd1 is a ndarray, not a number")),
+    "a_complex_speed": (_make("ComplexSpeed", answer=lambda: Tick(Command(1j, 0.0, (0.0,) * 6), (1.0, 2.0))),
+                        "controller_error", ("ComplexSpeed", "v_B is a complex, not a number")),
+    "an_exception_whose_message_raises": (_make("UnreadableError", answer=lambda: _raise(_Unreadable())(None)),
+                                          "controller_error",
+                                          ("UnreadableError", "_Unreadable: (its message could not be read")),
+    "a_base_exception_of_its_own": (_make("OwnBase", answer=lambda: _raise(_OwnBaseException("stop"))(None)),
+                                    "controller_error", ("OwnBase", "_OwnBaseException: stop", "t = 0.200 s")),
+    "a_base_exception_in_init": (_make("OwnBaseInInit", __init__=_raise(_OwnBaseException("no"))), "controller_error",
+                                 ("OwnBaseInInit", "_OwnBaseException: no", "__init__()")),
+    "generator_exit": (_make("Closes", answer=lambda: _raise(GeneratorExit())(None)), "controller_error",
+                       ("Closes", "GeneratorExit")),
+    "telemetry_fields_twice_one_name": (_make("SameName", telemetry_fields=("a", "a")), "controller_error",
+                                        ("SameName", "telemetry_fields names 'a' twice")),
+    "telemetry_fields_a_string": (_make("OneString", telemetry_fields="ab"), "controller_error",
+                                  ("OneString", "telemetry_fields is the string 'ab', not a tuple of names")),
+    "telemetry_fields_an_empty_name": (_make("EmptyName", telemetry_fields=("a", "")), "controller_error",
+                                       ("EmptyName", "telemetry_fields holds '', not a name")),
     "infinite_speed": (_make("Runaway", answer=lambda: Tick(Command(math.inf, 0.0, (0.0,) * 6), (1.0, 2.0))),
                        "fault", ("Runaway", "v_B = inf", "t = 0.200 s")),
     "nan_joint_rate": (_make("NaNJoint", answer=lambda: Tick(Command(0.0, 0.0, (0.0, 0.0, math.nan, 0.0, 0.0, 0.0)),

@@ -71,7 +71,9 @@ def assemble(scenario: Scenario, controller="guarded", ik: str = "analytic") -> 
     built, failure = None, None
     try:
         built = controller_cls(setup)
-    except (Exception, SystemExit) as err:  # the user's mistake becomes the run's verdict, not a traceback
+    except KeyboardInterrupt:
+        raise
+    except BaseException as err:  # the user's mistake becomes the run's verdict, not a traceback
         failure = failure_of(err, name, "__init__", 0.0)
     return RunParts(scenario, model, data, robot, built, name, ik_name, DisturbanceSchedule(scenario, robot), failure)
 

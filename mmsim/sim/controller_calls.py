@@ -38,14 +38,62 @@ class ControllerFailure(NamedTuple):
 def failure_of(err: BaseException, controller: str, method: str, t: float) -> ControllerFailure:
     """The failure an exception raised by the controller's `method` at t [s] stands for."""
     frames = [f for f in traceback.extract_tb(err.__traceback__) if not f.filename.startswith(_SIM_DIR)]
-    text = " ".join(str(err).split())
+    try:
+        text = " ".join(str(err).split())
+    except Exception as inner:  # the exception's own __str__ fails: say so, not with a traceback of ours
+        text = f"(its message could not be read: {type(inner).__name__})"
     what = f"{type(err).__name__}: {text}" if text else type(err).__name__
+    try:
+        lines = tuple(traceback.format_list(frames))
+    except Exception:  # a frame's source line that cannot be read
+        lines = tuple(f"  File {f.filename!r}, line {f.lineno}, in {f.name}\n" for f in frames)
     return ControllerFailure(t, method, f"the controller {controller} raised {what} in {method}() at t = {t:.3f} s",
-                             type(err).__name__, tuple(traceback.format_list(frames)))
+                             type(err).__name__, lines)
+
+
+def telemetry_fields_problem(fields: object) -> str | None:
+    """What is wrong with a controller's telemetry_fields (it must be a tuple, or another sequence, of distinct
+    non-empty names), or None."""
+    if isinstance(fields, (str, bytes)):
+        return f"is the string {fields!r}, not a tuple of names (write ({fields!r},) for one name)"
+    try:
+        names = tuple(fields)
+    except Exception:
+        return f"is {_what(fields)}, not a tuple of names"
+    for name in names:
+        if not isinstance(name, str) or not name:
+            return f"holds {name!r}, not a name: {names!r}"
+    for i, name in enumerate(names):
+        if name in names[:i]:
+            return f"names {name!r} twice: each value needs a name of its own"
+    return None
 
 
 def _what(value: object) -> str:
+    if isinstance(value, int) and not isinstance(value, bool) and not _is_number(value):
+        return "an int too large for a float"
     return "None" if value is None else f"a {type(value).__name__}"
+
+
+def describe(out: object, fields: tuple[str, ...]) -> str | None:
+    """`malformed`, for any object a controller returns (one whose methods raise too): what is wrong, or None."""
+    try:
+        return malformed(out, len(fields), fields)
+    except Exception as err:
+        return f"returned an answer that could not be read ({type(err).__name__} while reading it)"
+
+
+def describe_numbers(out: Tick, fields: tuple[str, ...]) -> str | None:
+    """For a well-shaped answer whose command is not all floats: the first command value that is not a
+    real number (a complex, an array of more than one number, ...), or None."""
+    try:
+        cmd = out.command
+        for name, value in zip(COMMAND_FIELDS, (cmd.v_B, cmd.omega_B, *cmd.q_dot)):
+            if not _is_number(value):
+                return f"returned a command whose {name} is {_what(value)}, not a number"
+    except Exception as err:
+        return f"returned a command that could not be read ({type(err).__name__} while reading it)"
+    return None
 
 
 def malformed(out: object, n_fields: int, fields: tuple[str, ...]) -> str | None:
@@ -79,16 +127,20 @@ def malformed(out: object, n_fields: int, fields: tuple[str, ...]) -> str | None
 
 
 def _is_number(value: object) -> bool:
+    """A real number, as float() takes it: not a string, and not an array of one or more numbers (a numpy
+    scalar or a 0-d array is a number)."""
+    if isinstance(value, (str, bytes)) or getattr(value, "ndim", 0) != 0:
+        return False
     try:
         float(value)
     except (TypeError, ValueError, OverflowError):  # (an int too large for a float)
         return False
-    return not isinstance(value, (str, bytes))
+    return True
 
 
-def not_finite(cmd: Command) -> str | None:
-    """'v_B = inf' for the first command field that is not a finite number, or None."""
-    for name, value in zip(COMMAND_FIELDS, (cmd.v_B, cmd.omega_B, *cmd.q_dot)):
-        if not math.isfinite(float(value)):
-            return f"{name} = {float(value)}"
+def not_finite(command: tuple[float, ...]) -> str | None:
+    """'v_B = inf' for the first of the command's eight floats (v_B, omega_B, q_dot) that is not finite, or None."""
+    for name, value in zip(COMMAND_FIELDS, command):
+        if not math.isfinite(value):
+            return f"{name} = {value}"
     return None

@@ -38,7 +38,8 @@ from mmsim.output.result import Result
 from mmsim.paths.tracking import PathSamples, ProgressTracker, distance_to_path
 from mmsim.scenario.types import Scenario
 from mmsim.sim.assembly import RunParts, assemble
-from mmsim.sim.controller_calls import ControllerFailure, failure_of, malformed, not_finite
+from mmsim.sim.controller_calls import (ControllerFailure, describe, describe_numbers, failure_of, malformed,
+                                        not_finite, telemetry_fields_problem)
 from mmsim.sim.ending import PACE_WINDOW_S, Ending, Fault, StallState, stall_reason, verdict_of
 from mmsim.sim.records import StepStats, TickRows
 
@@ -172,19 +173,17 @@ class Runner:
         try:
             controller.reset(self._observe(t))
             fields = controller.telemetry_fields
-        except (Exception, SystemExit) as err:
+        except KeyboardInterrupt:
+            raise
+        except BaseException as err:
             ending.controller_error = failure_of(err, self.controller_name, "reset", t)
             return ()
-        try:
-            fields = tuple(fields)
-        except TypeError:
-            fields = None
-        if fields is None or not all(isinstance(f, str) for f in fields):
+        problem = telemetry_fields_problem(fields)
+        if problem is not None:
             ending.controller_error = ControllerFailure(
-                t, "reset", f"the controller {self.controller_name}'s telemetry_fields is {fields!r}, not a tuple of "
-                            "names", None, ())
+                t, "reset", f"the controller {self.controller_name}'s telemetry_fields {problem}", None, ())
             return ()
-        return fields
+        return tuple(fields)
 
     def _observe(self, t: float, q: tuple[float, ...] | None = None) -> Observation:
         """The base pose estimate (odometry, possibly disturbed) and a copy of the joint angles at t; q: the
@@ -202,9 +201,10 @@ class Runner:
         """The robot's nine positions now (base x, y, yaw, j1..j6: JOINTS order)."""
         return tuple(self._q9.tolist()) if self._q9 is not None else self._pick(self._qpos.tolist())
 
-    def _command(self, t: float, q: tuple[float, ...]) -> Tick | None:
-        """The controller's answer to this tick's observation, checked; None (the run ends) when it raised,
-        answered with something that is not a command, or commanded a value that is not finite."""
+    def _command(self, t: float, q: tuple[float, ...]) -> tuple[Tick, tuple[float, ...]] | None:
+        """The controller's answer to this tick's observation, checked, with its command as eight floats
+        (v_B, omega_B, q_dot); None (the run ends) when it raised, answered with something that is not a
+        command, or commanded a value that is not finite."""
         ending, name = self._ending, self.controller_name
         if ending.controller_error is not None:
             return None
@@ -213,31 +213,37 @@ class Runner:
         except NonFiniteCommand as err:  # a stage refused a command that is not finite
             ending.fault = Fault(t, f"the controller {name}: {err}")
             return None
-        except (Exception, SystemExit) as err:
+        except KeyboardInterrupt:  # Ctrl-C: the run is interrupted, not the controller's error
+            raise
+        except BaseException as err:  # anything else the user's code raises (SystemExit and its like too)
             ending.controller_error = failure_of(err, name, "step", t)
             return None
         fields = self.telemetry_fields
-        if (type(out) is not Tick or type(out.command) is not Command or len(out.command.q_dot) != 6
-                or len(out.telemetry) != len(fields)):
-            problem = malformed(out, len(fields), fields)
-            if problem is not None:
+        try:  # the shape, read once (a user's object may raise on any of these)
+            cmd = out.command
+            qd = cmd.q_dot
+            values = (cmd.v_B, cmd.omega_B, qd[0], qd[1], qd[2], qd[3], qd[4], qd[5])
+            well_formed = (type(out) is Tick and type(cmd) is Command and len(qd) == 6
+                           and len(out.telemetry) == len(fields))
+        except Exception:
+            well_formed = False
+        if well_formed and all(type(v) is float for v in values):
+            floats = values
+        else:
+            problem = describe(out, fields) if not well_formed else describe_numbers(out, fields)
+            if problem is None:  # numbers of other types (ints, numpy scalars): as floats
+                floats = tuple(float(v) for v in values)
+            else:
                 ending.controller_error = ControllerFailure(t, "step", f"the controller {name} {problem} at "
                                                                        f"t = {t:.3f} s", None, ())
                 return None
-        cmd = out.command
-        try:
-            q = cmd.q_dot
-            total = 0.0 + cmd.v_B + cmd.omega_B + q[0] + q[1] + q[2] + q[3] + q[4] + q[5]  # (floats: an int too
-            bad = not_finite(cmd) if total - total != 0.0 else None  # large for one overflows); inf or NaN
-        except (TypeError, ValueError, OverflowError):
-            bad, problem = None, malformed(out, len(fields), fields) or "returned a command that is not numbers"
-            ending.controller_error = ControllerFailure(t, "step", f"the controller {name} {problem} at t = {t:.3f} s",
-                                                        None, ())
-            return None
-        if bad is not None:
-            ending.fault = Fault(t, f"the controller {name} commanded {bad}, which is not a finite number")
-            return None
-        return out
+        total = floats[0] + floats[1] + floats[2] + floats[3] + floats[4] + floats[5] + floats[6] + floats[7]
+        if total - total != 0.0:  # inf or NaN (or a sum that overflows: not_finite finds the field)
+            bad = not_finite(floats)
+            if bad is not None:
+                ending.fault = Fault(t, f"the controller {name} commanded {bad}, which is not a finite number")
+                return None
+        return out, floats
 
     def tick(self) -> bool:
         """One control period: observe, control, disturb, step the physics; False once the run has ended."""
@@ -245,16 +251,14 @@ class Runner:
         m, d, steps, n_sub = p.model, p.data, self._steps, self._n_sub
         t = d.time
         q = self._positions()  # the state at t
-        out = self._command(t, q)
-        if out is None:
+        answer = self._command(t, q)
+        if answer is None:
             return False
-        cmd = out.command
+        out, (v, omega, qd1, qd2, qd3, qd4, qd5, qd6) = answer
         # The base's wheels drive along its actual heading (a unicycle cannot move sideways, whatever the
         # odometry believes): the unicycle command becomes world velocities with the simulated yaw (eq. 3).
-        v, yaw = float(cmd.v_B), q[2]
-        qd = cmd.q_dot
-        ctrl = [v * math.cos(yaw), v * math.sin(yaw), float(cmd.omega_B), float(qd[0]), float(qd[1]), float(qd[2]),
-                float(qd[3]), float(qd[4]), float(qd[5])]
+        yaw = q[2]
+        ctrl = [v * math.cos(yaw), v * math.sin(yaw), omega, qd1, qd2, qd3, qd4, qd5, qd6]
         if self._disturbed:
             p.disturbances.command(t, ctrl, d)
         lo, hi = self._ctrl_lo, self._ctrl_hi
