@@ -257,3 +257,16 @@ def test_a_start_below_P_min_is_refused(tmp_path, q3_deg, ok):
     else:
         with pytest.raises(ScenarioError, match="start.arm_deg: puts the wrist 0.346 m from the shoulder"):
             load_scenario(path)
+
+
+def test_the_longest_period_the_loader_accepts_checks_every_one_of_its_steps():
+    """10 000 physics steps a control period (the loader's most): each step's distance is recorded, in a block
+    that holds the whole period (it held 8192, and such a run ended in a traceback)."""
+    from mmsim.scenario.loader import MAX_STEPS_PER_TICK, parse_scenario
+
+    sc = parse_scenario('duration = 0.3\n[rates]\nsim_dt = 1e-5\nctrl_dt = 0.1\n[path]\ntype = "line"\n'
+                        'start = [0.55, -0.15, 0.95]\nend = [3.0, -0.15, 0.95]\n', "fine.toml")
+    assert sc.rates.steps_per_tick == MAX_STEPS_PER_TICK
+    r = Runner(sc).run()
+    assert r.verdict.status == "incomplete" and r.t.size == 3
+    assert r.P_step.size == 3 * MAX_STEPS_PER_TICK + 1 and np.all(np.isfinite(r.P_step)) and r.violations == 0

@@ -314,6 +314,18 @@ REJECTIONS = {
     "printed_S_BA_jump_not_a_boolean": ({"top": "[printed]\nS_BA_jump = 1\n"}, "printed.S_BA_jump",
                                         "must be true or false"),
     "unknown_printed_key": ({"top": "[printed]\nS_BA_jmp = true\n"}, "printed.S_BA_jmp", "did you mean 'S_BA_jump'"),
+    # Bounds where everything derived stays finite and meaningful (before: inf in the records, a traceback, or a
+    # path done at t = 0).
+    "odometry_bias_too_far": ({"disturbances": '[[disturbances]]\ntype = "odometry_noise"\nstart = 0\nend = 1\n'
+                                               'bias = [1e300, 0, 0]\n'}, "disturbances[0].bias", "within +-1000 m"),
+    "sweep_base_offset_too_far": ({"top": 'name = "case"\nduration = 20.0\n[sweep]\nbase_offset_xy = 1e308\n'},
+                                  "sweep.base_offset_xy", "<= 10000"),
+    "sweep_shift_too_long": ({"top": 'name = "case"\nduration = 20.0\n[sweep]\ndisturbance_shift = 1e308\n'},
+                             "sweep.disturbance_shift", "<= 1e+08"),
+    "completion_tolerance_longer_than_the_path": ({"top": 'name = "case"\nduration = 20.0\ncompletion_tolerance = 6\n'},
+                                                  "completion_tolerance", "shorter than the path (2 m)"),
+    "on_path_tolerance_longer_than_the_path": ({"top": 'name = "case"\nduration = 20.0\non_path_tolerance = 2\n'},
+                                               "on_path_tolerance", "shorter than the path (2 m)"),
 }
 
 
@@ -361,10 +373,10 @@ def _latin1(tmp_path: Path, monkeypatch) -> Path:
 
 
 def _unreadable(tmp_path: Path, monkeypatch) -> Path:
-    def refuse(self):
+    def refuse(self, *args, **kwargs):
         raise PermissionError(13, "Permission denied", str(self))
 
-    monkeypatch.setattr(Path, "read_bytes", refuse)  # chmod 0 does not stop root
+    monkeypatch.setattr(Path, "open", refuse)  # chmod 0 does not stop root
     return tmp_path / "locked.toml"
 
 
@@ -373,6 +385,7 @@ FILE_ERRORS = {
     "directory": (lambda d, _: d, "is a directory"),
     "not_utf8": (_latin1, "not UTF-8 text (byte 11)"),
     "unreadable": (_unreadable, "cannot read the file: Permission denied"),
+    "endless": (lambda d, _: Path("/dev/zero"), "is larger than 16 MiB: not a scenario file"),  # was a MemoryError
 }
 
 

@@ -762,9 +762,10 @@ end = 2.0
     ("disturbance_magnitude_scale = [1e300, 1e300]", 40.0, "disturbances[0].force"),
     ("disturbance_magnitude_scale = [2e5, 2e5]", 1e-6, "disturbances[1].sigma_xy"),  # 2 km of noise: a file, 1 km
     ("disturbance_magnitude_scale = [400.0, 400.0]", 1e-6, "disturbances[1].sigma_yaw_deg"),  # 400 deg: 360
-    ("disturbance_shift = 1e300", 40.0, ("disturbances[0].start", "disturbances[1].start", "obstacles[0].start")),
+    ("disturbance_shift = 1e8", 40.0, ("disturbances[0].start", "disturbances[1].start", "obstacles[0].start")),
     ("ctrl_dt = [0.001, 1e16]", 40.0, "rates.ctrl_dt"),  # more steps than numpy's integers hold: drawn all the same
     ("ctrl_dt = [0.001, 1e300]", 40.0, "rates.ctrl_dt"),
+    ("ctrl_dt = [0.001, 1e308]", 40.0, "rates.ctrl_dt"),  # hi / sim_dt overflows a float: the loader raised
 ])
 def test_a_drawn_window_or_magnitude_the_loader_would_refuse_is_infeasible(sweep, push_N, field):
     """What a trial moves and scales (the windows, the pushes' forces, the noise) is held to the loader's bounds

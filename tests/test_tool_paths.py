@@ -196,3 +196,22 @@ def test_the_rotation_alone_is_the_frames_bit_for_bit(path, kind, motion):
     for s in s_values:
         assert tool.rotation_rows(s) == tool.pose(s)[1], s
         assert np.array_equal(tool.rotation(s), np.array(tool.pose(s)[1]))
+
+
+@pytest.mark.parametrize("normal, unit", [
+    ((0.0, 0.0, 1e308), (0.0, 0.0, 1.0)),  # |n| overflows a float: it was normalised to the zero vector
+    ((1e308, 1e308, 1e308), (3 ** -0.5,) * 3),
+    ((0.0, 0.0, 1e-300), (0.0, 0.0, 1.0)),  # |n|^2 underflows: it was refused as the zero vector
+    ((0.0, -2.0, 0.0), (0.0, -1.0, 0.0)),
+])
+def test_a_normal_is_a_direction_of_any_length(normal, unit):
+    """The surface's normal is normalised whatever its length (a float's whole range), and the loader takes
+    every one that is not zero; the tool frame is then a rotation."""
+    from mmsim.scenario.loader import parse_scenario
+
+    np.testing.assert_allclose(NormalOrientation(normal, 0.3).normal, unit, rtol=1e-15, atol=1e-15)
+    text = ('[path]\ntype = "line"\nstart = [0.55, -0.15, 0.95]\nend = [3.0, 0.15, 0.95]\n'
+            f'[tool.orientation]\ntype = "normal"\nnormal = [{normal[0]!r}, {normal[1]!r}, {normal[2]!r}]\n')
+    sc = parse_scenario(text, "n.toml")
+    np.testing.assert_allclose(sc.tool.path.orientation.normal, unit, rtol=1e-15, atol=1e-15)
+    assert is_rotation(sc.tool.path.rotation(0.5))

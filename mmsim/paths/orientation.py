@@ -150,10 +150,11 @@ class NormalOrientation(_FollowsThePath):
     def __init__(self, normal, roll_rad: float):
         super().__init__(roll_rad)
         n = np.array(normal, dtype=float)
-        length = float(np.linalg.norm(n))
-        if not length > 1e-9:
+        big = float(np.max(np.abs(n)))  # scaled first: |n| of [1e300, 0, 0] would overflow, of [1e-300, ...] vanish
+        if not (big > 0.0 and math.isfinite(big)):
             raise PathError("normal", "must not be the zero vector")
-        self.normal = n / length
+        n = n / big
+        self.normal = n / float(np.linalg.norm(n))
         self._n = tuple(self.normal.tolist())
         self._z = (scale(-1.0, self._n), _ZERO, _ZERO)
 

@@ -21,6 +21,7 @@ from mmsim.model.spec import ARM_BODIES, ARM_JOINTS
 from mmsim.paths import Arc, FigureEight, Line, Path, Polyline, Sine, Spline
 from mmsim.scenario import shipped
 from mmsim.scenario.check_table import parse_check
+from mmsim.scenario.feasibility import MAX_COORDINATE_M
 from mmsim.scenario.parameters import read_ranges
 from mmsim.scenario.toml_table import REQUIRED, Table, numbers
 from mmsim.scenario.tool_table import parse_tool
@@ -42,6 +43,7 @@ MAX_PHI = 10.0  # the guard's separation law moves the base reference at most ph
 MAX_FORCE_N = 1e4  # [N] a push: far beyond every actuator's force limit, within what the physics integrates
 MAX_SIGMA_XY_M = 1e3  # [m] odometry noise
 MAX_SIGMA_YAW_DEG = 360.0
+MAX_FILE_BYTES = 16 * 2**20  # a scenario file is a few kB; a waypoint list of 2000 m at 1 cm is under 4 MiB
 MAX_PATH_LENGTH_M = 2000.0  # [m] about half an hour at the base's speed limit; the path is sampled every 1 cm
 # The key that sets a path's length, by type (to name in an error).
 _LENGTH_KEY = {"line": "end", "arc": "sweep_deg", "circle": "radius", "sine": "length", "figure_eight": "laps",
@@ -183,11 +185,19 @@ _DISTURBANCE_KEYS: dict[str, tuple[tuple[str, ...], Callable]] = {
                          lambda t, w: OdometryNoise(*w, sigma_xy=t.num("sigma_xy", 0.0, ge=0.0, le=MAX_SIGMA_XY_M),
                                                     sigma_yaw=math.radians(t.num("sigma_yaw_deg", 0.0, ge=0.0,
                                                                                  le=MAX_SIGMA_YAW_DEG)),
-                                                    bias=_pose(t.vec("bias", 3, (0.0, 0.0, 0.0))))),
+                                                    bias=_bias(t))),
     ActuatorWeakness.kind: (("joint", "fraction"),
                             lambda t, w: ActuatorWeakness(*w, joint=t.choice("joint", ("base",) + ARM_JOINTS),
                                                           fraction=t.num("fraction", ge=0.0, le=1.0))),
 }
+
+
+def _bias(t: Table) -> tuple[float, float, float]:
+    """The odometry bias (dx [m], dy [m], dyaw as a direction [rad]); |dx|, |dy| at most MAX_SIGMA_XY_M."""
+    bias = t.vec("bias", 3, (0.0, 0.0, 0.0))
+    if not max(abs(bias[0]), abs(bias[1])) <= MAX_SIGMA_XY_M:
+        t.fail("bias", f"x and y must be within +-{MAX_SIGMA_XY_M:g} m, got [{bias[0]}, {bias[1]}]")
+    return _pose(bias)
 
 
 def _force(t: Table) -> tuple[float, float, float]:
@@ -239,9 +249,9 @@ def _sweep(t: Table, rates: Rates, has_tool: bool) -> Sweep:
         if lo > hi:
             t.fail(key, f"must be [lo, hi] with lo <= hi, got [{lo}, {hi}]")
         scales[key] = (lo, hi)
-    return Sweep(base_offset_xy=t.num("base_offset_xy", 0.0, ge=0.0),
+    return Sweep(base_offset_xy=t.num("base_offset_xy", 0.0, ge=0.0, le=MAX_COORDINATE_M),
                  base_offset_yaw=math.radians(t.num("base_offset_yaw_deg", 0.0, ge=0.0)),
-                 disturbance_shift=t.num("disturbance_shift", 0.0, ge=0.0), **scales,
+                 disturbance_shift=t.num("disturbance_shift", 0.0, ge=0.0, le=MAX_DURATION_S), **scales,
                  parameters=read_ranges(t, rates.sim_dt, has_tool))
 
 
@@ -283,8 +293,9 @@ def _check_windows(source: str, scenario: Scenario) -> None:
             if not item.sigma_yaw <= math.radians(MAX_SIGMA_YAW_DEG):
                 raise ScenarioError(source, f"{prefix}.sigma_yaw_deg", f"must be <= {MAX_SIGMA_YAW_DEG:g}, got "
                                                                       f"{math.degrees(item.sigma_yaw):.6g}")
-            if not all(math.isfinite(b) for b in item.bias):
-                raise ScenarioError(source, f"{prefix}.bias", f"must be finite numbers, got {item.bias}")
+            if not max(abs(item.bias[0]), abs(item.bias[1])) <= MAX_SIGMA_XY_M:
+                raise ScenarioError(source, f"{prefix}.bias", f"x and y must be within +-{MAX_SIGMA_XY_M:g} m, got "
+                                                             f"[{item.bias[0]}, {item.bias[1]}]")
 
 
 # --- entry points ---------------------------------------------------------------------------------
@@ -292,6 +303,16 @@ def _check_windows(source: str, scenario: Scenario) -> None:
 _TOP_KEYS = ("name", "description", "duration", "seed", "completion_tolerance", "on_path_tolerance",
              "stall_timeout", "rates", "path", "start", "gains", "workspace", "guard", "printed", "disturbances",
              "obstacles", "sweep", "check", "tool")
+
+
+def _tolerance(top: Table, key: str, default: float, path: Path) -> float:
+    """A tolerance of progress along the path [m]: > 0 and shorter than the path (one as long would count
+    the path as passed, or done, wherever the wrist is)."""
+    value = top.num(key, default, gt=0.0)
+    length = _length(path)
+    if not value < length:
+        top.fail(key, f"must be shorter than the path ({length:.4g} m), got {value} m")
+    return value
 
 
 def parse_scenario(text: str, source: str) -> Scenario:
@@ -317,8 +338,8 @@ def parse_scenario(text: str, source: str) -> Scenario:
         guard=_guard(top.sub("guard", None), gains), printed=_printed(top.sub("printed", None)),
         disturbances=tuple(_disturbance(t) for t in top.array("disturbances")),
         obstacles=_obstacles(top.array("obstacles")),
-        completion_tolerance=top.num("completion_tolerance", d["completion_tolerance"], gt=0.0),
-        on_path_tolerance=top.num("on_path_tolerance", d["on_path_tolerance"], gt=0.0),
+        completion_tolerance=_tolerance(top, "completion_tolerance", d["completion_tolerance"], path),
+        on_path_tolerance=_tolerance(top, "on_path_tolerance", d["on_path_tolerance"], path),
         stall_timeout=top.num("stall_timeout", d["stall_timeout"], gt=0.0, le=MAX_DURATION_S),
         sweep=_sweep(top.sub("sweep", None), rates, tool is not None), tool=tool,
         check=parse_check(top.sub("check", None), duration, MAX_DURATION_S))
@@ -334,13 +355,16 @@ def read_scenario(path: str | os.PathLike) -> Scenario:
         path = shipped.resolve(os.fspath(path))
     source = os.fspath(path)
     try:
-        raw = FilePath(source).read_bytes()
+        with FilePath(source).open("rb") as f:  # at most a byte more than a scenario may hold (/dev/zero never ends)
+            raw = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise ScenarioError(source, "", "file not found") from None
     except IsADirectoryError:
         raise ScenarioError(source, "", "is a directory, not a scenario file") from None
     except OSError as e:
         raise ScenarioError(source, "", f"cannot read the file: {e.strerror or e}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ScenarioError(source, "", f"is larger than {MAX_FILE_BYTES // 2**20} MiB: not a scenario file")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as e:

@@ -26,12 +26,13 @@ SWEPT_GAINS = {"gamma": "1/s", "k_B": "1/s", "k_A": "1/s", "alpha_A": "1/m", "al
 # (mmsim.scenario.trials.draw_trials): append new ones at the end, never reorder.
 SWEPT = {**SWEPT_GAINS, "ctrl_dt": "s", "path_scale": "", "k_O": "1/s"}  # k_O: a tool task's ([sweep.tool])
 STEPS_REL_TOL = 1e-9  # a range's end within this (relative) of a whole multiple of sim_dt counts as one
+_MAX_STEPS = 1e300  # steps counted beyond this are counted as this (a float's range ends near 1.8e308)
 
 
 def control_steps(lo: float, hi: float, sim_dt: float) -> tuple[int, int]:
     """(n_lo, n_hi): the physics steps per tick n >= 1 with n sim_dt in [lo, hi] [s]; empty when n_lo > n_hi."""
-    n_lo = max(1, math.ceil(lo / sim_dt * (1.0 - STEPS_REL_TOL)))
-    return n_lo, math.floor(hi / sim_dt * (1.0 + STEPS_REL_TOL))
+    n_lo = max(1, math.ceil(min(_MAX_STEPS, lo / sim_dt * (1.0 - STEPS_REL_TOL))))
+    return n_lo, math.floor(min(_MAX_STEPS, hi / sim_dt * (1.0 + STEPS_REL_TOL)))
 
 
 def _range(t: Table, key: str) -> tuple[float, float] | None:

@@ -60,7 +60,7 @@ def _keyframes(t: Table, tool_path: Path) -> KeyframeOrientation:
 
 def _normal(t: Table, tool_path: Path) -> NormalOrientation:
     normal = t.vec("normal", 3)
-    if math.hypot(*normal) < 1e-9:
+    if not any(normal):  # a direction: any length but zero (normalised after scaling, so 1e-300 or 1e300 too)
         t.fail("normal", "must not be the zero vector")
     orientation = NormalOrientation(normal, math.radians(t.num("roll_deg", 0.0)))
     s_all = [tool_path.s_end * i / (CHECK_SAMPLES - 1) for i in range(CHECK_SAMPLES)]

@@ -41,7 +41,7 @@ from mmsim.sim.assembly import RunParts, assemble
 from mmsim.sim.controller_calls import (ControllerFailure, describe, describe_numbers, failure_of, malformed,
                                         not_finite, telemetry_fields_problem)
 from mmsim.sim.ending import PACE_WINDOW_S, Ending, Fault, StallState, stall_reason, verdict_of
-from mmsim.sim.records import StepStats, TickRows
+from mmsim.sim.records import STEP_BLOCK, StepStats, TickRows
 
 # After the wrist reaches the path's end, the run goes on this long for it to settle [s].
 SETTLE_AFTER_COMPLETION_S = 1.0
@@ -132,7 +132,8 @@ class Runner:
         self._tool_frame = sc.tool is not None
         self._rows64 = TickRows(16 if self._tool_frame else 7)
         self._rows32 = TickRows(9 + n_fields, np.float32)
-        self._steps = StepStats(sc.workspace.P_min, sc.workspace.P_max)
+        # The block holds a whole period and the last state (up to MAX_STEPS_PER_TICK steps a period).
+        self._steps = StepStats(sc.workspace.P_min, sc.workspace.P_max, max(STEP_BLOCK, sc.rates.steps_per_tick + 1))
         self._clipped = [0] * 9
         self._has_holds = bool(p.disturbances.hold_windows)
         self._path_end = tuple(self.samples.points[-1].tolist())

@@ -123,4 +123,7 @@ PLANTS = [
     Plant("the scalar Newton step without its fallback off the path", _OUT,
           "(d2 if d2 > 0.0 else speed2)", "(d2 if d2 > 0.0 else d2)",
           ("tests/test_nearest_tracker.py::test_the_scalar_newton_step_is_numpys",)),
+    Plant("a normal normalised without scaling it first", "mmsim/paths/orientation.py",
+          "        n = n / big\n", "        n = n\n",
+          (f"{_PATHS}::test_a_normal_is_a_direction_of_any_length",)),
 ]

@@ -91,4 +91,8 @@ PLANTS = [
           '"controller_error_trials": counts["controller_error"]', '"controller_error_trials": 0',
           ("tests/test_controller_failures.py::test_a_sweep_gives_the_failing_trial_its_verdict_and_goes_on",
            "tests/test_controller_failures.py::test_the_sweeps_totals_line_counts_the_controller_errors")),
+    Plant("a control period's steps counted past a float's range", "mmsim/scenario/parameters.py",
+          "    return n_lo, math.floor(min(_MAX_STEPS, hi / sim_dt * (1.0 + STEPS_REL_TOL)))",
+          "    return n_lo, math.floor(hi / sim_dt * (1.0 + STEPS_REL_TOL))",
+          (f"{SWEEP}::test_a_drawn_window_or_magnitude_the_loader_would_refuse_is_infeasible",)),
 ]
