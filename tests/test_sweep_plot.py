@@ -338,3 +338,38 @@ def test_a_tool_task_sweep_adds_the_orientation_error_row():
     for row in rows:
         row["max_orientation_error_deg"] = None
     assert len(sweep_figure(_payload(rows)).axes[3:]) == 3 * 2
+
+
+def test_every_drawn_value_is_on_its_axis_and_a_sweep_that_ran_nothing_says_n_a():
+    """The not run draws (their ticks in the axes' coordinates, which autoscaling leaves out) lie inside their
+    column's x span, beyond the draws that ran (before, off the axis: the region the study is about); with no
+    trial run the title says n/a, not nan, and each column spans its draws; no axis shows an offset."""
+    rows = []
+    for i in range(6):
+        status = "infeasible" if i in (2, 3, 5) else "ok"
+        row = _row(i, status, margin=None if status != "ok" else 0.1 + 0.001 * i,
+                   rho=None if status != "ok" else 0.41055851 + 1e-9 * i)
+        row.update(parameters={"k_O": (115.7, 111.9, 131.1)[(2, 3, 5).index(i)] if status != "ok" else 63.0 + i},
+                   completed_at_s=1.0 if status == "ok" else None, max_orientation_error_deg=0.1 if status == "ok" else None,
+                   max_path_error_m=0.41055851 + 1e-11 * i if status == "ok" else None)
+        rows.append(row)
+    payload = _payload(rows)
+    payload["aggregate"]["infeasible_trials"] = 3
+    fig = sweep_figure(payload)
+    k_O_axes = [ax for ax in fig.axes[3:] if ax.get_xlabel() == "k_O [1/s]"]
+    lo, hi = k_O_axes[0].get_xlim()
+    assert lo < 63.0 and hi > 131.1
+    fig.draw_without_rendering()
+    for ax in fig.axes:
+        assert not ax.xaxis.get_offset_text().get_text() and not ax.yaxis.get_offset_text().get_text()
+    for row in rows:
+        row.update(verdict={"status": "infeasible", "reason": "tool.k_O: too fast", "at_s": None},
+                   min_margin_m=None, max_rho_A_m=None, completed=False, completed_at_s=None,
+                   max_orientation_error_deg=None, max_path_error_m=None)
+        row["parameters"]["k_O"] = 120.0 + row["index"]
+    payload["aggregate"].update(infeasible_trials=6, completed_trials=0)
+    fig = sweep_figure(payload)
+    title = fig._suptitle.get_text()
+    assert "nan" not in title and "min margin n/a, worst ρ_A n/a" in title
+    lo, hi = next(ax for ax in fig.axes[3:] if ax.get_xlabel() == "k_O [1/s]").get_xlim()
+    assert lo < 120.0 and hi > 125.0

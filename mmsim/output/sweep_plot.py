@@ -268,12 +268,13 @@ def sweep_figure(payload: dict):
     fig.set_layout_engine(ConstrainedLayoutEngine(rect=(0.0, bottom, 1.0, 1.0 - bottom)))
 
     agg = payload.get("aggregate", {})
-    worst_rho = np.nanmax(rho) if np.isfinite(rho).any() else math.nan
     not_run = agg.get("infeasible_trials", 0)
+    least = f"{np.nanmin(margin):.1f} mm" if np.isfinite(margin).any() else "n/a"  # (no trial ran: none)
+    worst_rho = f"{np.nanmax(rho):.3f} m" if np.isfinite(rho).any() else "n/a"
     fig.suptitle(f"{payload['scenario']} sweep [{payload['controller']}]: {len(rows)} trials, "
                  f"{agg.get('violating_trials', 0)} violating, {agg.get('completed_trials', 0)} completed, "
                  f"{int(fails.sum())} failing{f' ({not_run} not run: infeasible)' if not_run else ''}; min margin "
-                 f"{np.nanmin(margin) if np.isfinite(margin).any() else math.nan:.1f} mm, worst ρ_A {worst_rho:.3f} m")
+                 f"{least}, worst ρ_A {worst_rho}")
     grid = fig.add_gridspec(1 + n * len(blocks), 1, height_ratios=[TOP_IN] + [BLOCK_IN / 3] * (n * len(blocks)))
     axes = _overview(fig, grid[0].subgridspec(1, 3), rows, fails, margin, rho)
     for k, block in enumerate(blocks):
@@ -284,6 +285,9 @@ def sweep_figure(payload: dict):
         for axis in (ax.xaxis, ax.yaxis):
             if axis.get_scale() == "linear":
                 axis.set_major_locator(MaxNLocator(nbins=4 if small else 6, steps=TICK_STEPS))
+                formatter = axis.get_major_formatter()
+                if hasattr(formatter, "set_useOffset"):  # whole values on the ticks, not an offset to add to each
+                    formatter.set_useOffset(False)
     _untangle_ticks(fig, axes, MaxNLocator)
     fig.set_layout_engine("none")  # laid out: saving it does not lay it out again
     fig.failing_marked = [r["index"] for r in failing]  # for the caller and the tests

@@ -123,8 +123,20 @@ def draw_sensitivity(fig, grid, rows, columns: list[Column]) -> list:
                 ax.set_xlabel(column.label, fontsize=8)
             row_axes.append(ax)
         grid_axes.append(row_axes)
+    for j, column in enumerate(columns):  # every drawn value in view, the not run ones too (drawn in the axes'
+        _span(grid_axes[0][j], column.values)  # coordinates, which autoscaling leaves out)
     axes = [ax for row_axes in grid_axes for ax in row_axes]
     return axes
+
+
+def _span(ax, x: np.ndarray) -> None:
+    """x limits over every finite drawn value, padded 5 % (a value drawn alone: 5 % of its size, or 0.05)."""
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return
+    lo, hi = float(np.min(x)), float(np.max(x))
+    pad = 0.05 * (hi - lo) if hi > lo else 0.05 * (abs(lo) or 1.0)
+    ax.set_xlim(lo - pad, hi + pad)
 
 
 def _points(ax, x, y, label, colour, marker, size) -> None:

@@ -95,4 +95,13 @@ PLANTS = [
           "    return n_lo, math.floor(min(_MAX_STEPS, hi / sim_dt * (1.0 + STEPS_REL_TOL)))",
           "    return n_lo, math.floor(hi / sim_dt * (1.0 + STEPS_REL_TOL))",
           (f"{SWEEP}::test_a_drawn_window_or_magnitude_the_loader_would_refuse_is_infeasible",)),
+    Plant("the sweep picture's columns autoscaled to the draws that ran", "mmsim/output/sweep_sensitivity.py",
+          "        _span(grid_axes[0][j], column.values)", "        pass",
+          (f"{PLOT}::test_every_drawn_value_is_on_its_axis_and_a_sweep_that_ran_nothing_says_n_a",)),
+    Plant("the sweep picture's title with nan for a sweep that ran nothing", "mmsim/output/sweep_plot.py",
+          'if np.isfinite(margin).any() else "n/a"', 'if np.isfinite(margin).any() else "nan mm"',
+          (f"{PLOT}::test_every_drawn_value_is_on_its_axis_and_a_sweep_that_ran_nothing_says_n_a",)),
+    Plant("the sweep picture's ticks with an offset", "mmsim/output/sweep_plot.py",
+          "                    formatter.set_useOffset(False)", "                    pass",
+          (f"{PLOT}::test_every_drawn_value_is_on_its_axis_and_a_sweep_that_ran_nothing_says_n_a",)),
 ]
