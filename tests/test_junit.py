@@ -178,11 +178,12 @@ def test_a_report_that_cannot_be_written_stops_before_the_run(files, capsys, com
 
 
 def test_what_xml_cannot_hold_is_written_escaped():
-    reason = "NaN in \x00 the command \x1b[31m, \ud800 & <more>"
+    reason = "NaN in \x00 the command \x1b[31m, \ud800 & <more> \ufffe"
     data = report_xml("r", [Suite("s", [Case("c\x07", "k", 1.5, "fault", reason)], [("note", "a\x0bb")])])
     SCHEMA.validate(io.BytesIO(data))
     failure = ET.fromstring(data).find("testsuite/testcase/failure")
-    assert failure.get("message") == "NaN in \\x00 the command \\x1b[31m, \\xd800 & <more>"
+    # as Python writes them (\xfffe read as \xff and "fe" before)
+    assert failure.get("message") == "NaN in \\x00 the command \\x1b[31m, \\ud800 & <more> \\ufffe"
 
 
 def test_the_closing_line_names_each_scenario_that_did_not_hold():

@@ -49,7 +49,12 @@ class Suite(NamedTuple):
 
 
 def _text(value: object) -> str:
-    return _NOT_XML.sub(lambda m: f"\\x{ord(m.group()):02x}", str(value))
+    """The text with each character XML cannot hold written as Python writes it: \\x1b, \\ud800, \\ufffe."""
+    return _NOT_XML.sub(lambda m: _escaped(ord(m.group())), str(value))
+
+
+def _escaped(code: int) -> str:
+    return f"\\x{code:02x}" if code < 0x100 else (f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}")
 
 
 def _value(value: object) -> str:
