@@ -4,6 +4,8 @@ exit status, used by the CLI for errors and by `mmsim.output.verdict` for how ru
 
 from __future__ import annotations
 
+import re
+
 # The command line's exit statuses (README: "What a run says").
 EXIT_OK = 0  # the run held: the workspace at every physics step, the path completed
 EXIT_FAILED = 1  # the workspace was violated, or the run did not complete its path
@@ -11,6 +13,13 @@ EXIT_BAD_INPUT = 2  # bad input before anything ran: a flag, a scenario file, a 
 EXIT_FAULT = 3  # the run could not go on: the simulation diverged, a command was not finite, the controller failed
 EXIT_OUTPUT = 4  # the run ended, but an output could not be written (a full disk, a closed viewer's file ...)
 EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM, after the recording and the summary were finished
+
+CONTROL_CHARACTERS = re.compile("[\x00-\x1f\x7f-\x9f]")  # what a terminal acts on (ESC, BEL, ...), in messages
+
+
+def printable(text: str) -> str:
+    """text with its control characters written as escapes (\\x1b), for a message or a report."""
+    return CONTROL_CHARACTERS.sub(lambda m: f"\\x{ord(m.group()):02x}", text)
 
 
 class MmsimError(Exception):

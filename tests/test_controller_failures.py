@@ -110,6 +110,8 @@ CASES = {
     "an_exception_whose_message_raises": (_make("UnreadableError", answer=lambda: _raise(_Unreadable())(None)),
                                           "controller_error",
                                           ("UnreadableError", "_Unreadable: (its message could not be read")),
+    "a_message_that_would_drive_the_terminal": (_make("Escapes", answer=lambda: _raise(RuntimeError("\x1b[2Jred"))(None)),
+                                                "controller_error", ("Escapes", "RuntimeError: \\x1b[2Jred")),
     "a_base_exception_of_its_own": (_make("OwnBase", answer=lambda: _raise(_OwnBaseException("stop"))(None)),
                                     "controller_error", ("OwnBase", "_OwnBaseException: stop", "t = 0.200 s")),
     "a_base_exception_in_init": (_make("OwnBaseInInit", __init__=_raise(_OwnBaseException("no"))), "controller_error",
@@ -137,6 +139,7 @@ def test_a_failing_controller_ends_the_run_with_its_verdict(case):
     assert v.status == status, v
     for fragment in fragments:
         assert fragment in v.reason, (fragment, v.reason)
+    assert not any(ord(c) < 32 or 127 <= ord(c) < 160 for c in v.reason), v.reason  # nothing a terminal acts on
     summary = result.summary()
     assert summary["verdict"]["status"] == status
     json.dumps(summary, allow_nan=False)  # the summary is still whole, strict JSON

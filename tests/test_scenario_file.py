@@ -322,6 +322,11 @@ REJECTIONS = {
                                   "sweep.base_offset_xy", "<= 10000"),
     "sweep_shift_too_long": ({"top": 'name = "case"\nduration = 20.0\n[sweep]\ndisturbance_shift = 1e308\n'},
                              "sweep.disturbance_shift", "<= 1e+08"),
+    "name_with_a_control_character": ({"top": 'name = "case\\u001b[31m"\nduration = 20.0\n'}, "name",
+                                      "must be printable text, got the control character '\\x1b'"),
+    "obstacle_name_with_a_control_character": ({"obstacles": '[[obstacles]]\nname = "box\\u0007"\ncenter = [5, 5, 0.5]\n'
+                                                             'half_size = [0.2, 0.2, 0.5]\n'}, "obstacles[0].name",
+                                               "must be printable text"),
     "completion_tolerance_longer_than_the_path": ({"top": 'name = "case"\nduration = 20.0\ncompletion_tolerance = 6\n'},
                                                   "completion_tolerance", "shorter than the path (2 m)"),
     "on_path_tolerance_longer_than_the_path": ({"top": 'name = "case"\nduration = 20.0\non_path_tolerance = 2\n'},

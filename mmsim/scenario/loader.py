@@ -16,7 +16,7 @@ import tomllib
 from collections.abc import Callable
 from pathlib import Path as FilePath
 
-from mmsim.errors import PathError, ScenarioError
+from mmsim.errors import CONTROL_CHARACTERS, PathError, ScenarioError, printable
 from mmsim.model.spec import ARM_BODIES, ARM_JOINTS
 from mmsim.paths import Arc, FigureEight, Line, Path, Polyline, Sine, Spline
 from mmsim.scenario import shipped
@@ -228,7 +228,7 @@ def _obstacles(tables: list[Table]) -> tuple[Obstacle, ...]:
     out = []
     for i, t in enumerate(tables):
         t.allow(("name", "center", "half_size", "yaw_deg", "start", "end"))
-        name = t.text("name", f"obstacle_{i}")
+        name = _name(t, f"obstacle_{i}")
         if not name:
             t.fail("name", "must not be empty")
         if name in seen:
@@ -305,6 +305,18 @@ _TOP_KEYS = ("name", "description", "duration", "seed", "completion_tolerance", 
              "obstacles", "sweep", "check", "tool")
 
 
+def _name(t: Table, default: str) -> str:
+    """A `name` (printed, and written into reports and tables): text without control characters. A default
+    taken from the file's name is written with its control characters escaped (\\x1b)."""
+    value = t.text("name", default)
+    if CONTROL_CHARACTERS.search(value):
+        if "name" in t.data:
+            bad = CONTROL_CHARACTERS.search(value).group()
+            t.fail("name", f"must be printable text, got the control character {bad!r} in {value!r}")
+        value = printable(value)
+    return value
+
+
 def _tolerance(top: Table, key: str, default: float, path: Path) -> float:
     """A tolerance of progress along the path [m]: > 0 and shorter than the path (one as long would count
     the path as passed, or done, wherever the wrist is)."""
@@ -331,7 +343,7 @@ def parse_scenario(text: str, source: str) -> Scenario:
     path = path if tool is None else tool.path
     duration = top.num("duration", d["duration"], gt=0.0, le=MAX_DURATION_S)
     return Scenario(
-        name=top.text("name", FilePath(source).stem), source=source, path=path, duration=duration,
+        name=_name(top, FilePath(source).stem), source=source, path=path, duration=duration,
         seed=top.integer("seed", d["seed"], ge=0, le=MAX_SEED), description=top.text("description", ""),
         start=_start(top.sub("start", ("base", "arm_deg", "base_reference", "s_A")), path),
         gains=gains, workspace=_workspace(top.sub("workspace", None)), rates=rates,

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from mmsim.control.api import Command, Tick
+from mmsim.errors import printable
 
 _SIM_DIR = str(Path(__file__).resolve().parent)  # frames in here are the runner's, not the controller's
 COMMAND_FIELDS = ("v_B", "omega_B", "qd1", "qd2", "qd3", "qd4", "qd5", "qd6")
@@ -39,7 +40,7 @@ def failure_of(err: BaseException, controller: str, method: str, t: float) -> Co
     """The failure an exception raised by the controller's `method` at t [s] stands for."""
     frames = [f for f in traceback.extract_tb(err.__traceback__) if not f.filename.startswith(_SIM_DIR)]
     try:
-        text = " ".join(str(err).split())
+        text = printable(" ".join(str(err).split()))  # no ESC reaches a terminal
     except Exception as inner:  # the exception's own __str__ fails: say so, not with a traceback of ours
         text = f"(its message could not be read: {type(inner).__name__})"
     what = f"{type(err).__name__}: {text}" if text else type(err).__name__

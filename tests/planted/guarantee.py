@@ -125,4 +125,10 @@ PLANTS = [
     Plant("the step block shorter than the longest period", "mmsim/sim/runner.py",
           "max(STEP_BLOCK, sc.rates.steps_per_tick + 1))", "STEP_BLOCK)",
           ("tests/test_guarantee_checks.py::test_the_longest_period_the_loader_accepts_checks_every_one_of_its_steps",)),
+    Plant("a name with a control character accepted", "mmsim/scenario/loader.py",
+          '        if "name" in t.data:\n', '        if False:\n',
+          ("tests/test_scenario_file.py::test_rejections_name_the_field[name_with_a_control_character]", "tests/test_scenario_file.py::test_rejections_name_the_field[obstacle_name_with_a_control_character]")),
+    Plant("an exception's control characters passed to the terminal", "mmsim/sim/controller_calls.py",
+          'text = printable(" ".join(str(err).split()))', 'text = " ".join(str(err).split())',
+          ("tests/test_controller_failures.py::test_a_failing_controller_ends_the_run_with_its_verdict[a_message_that_would_drive_the_terminal]",)),
 ]
