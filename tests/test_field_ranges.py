@@ -9,8 +9,10 @@ field; a value beyond the range is refused naming that very field.
 
 from __future__ import annotations
 
+import json
 import math
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -26,8 +28,8 @@ HUGE = 1e300
 # loader names this field)
 FIELDS = [
     ("", "duration", 1e-300, 1e8, True),
-    ("", "completion_tolerance", 1e-300, HUGE, False),
-    ("", "on_path_tolerance", 1e-300, HUGE, False),
+    ("", "completion_tolerance", 1e-300, 3.99, True),  # shorter than the path (4 m): longer, it is done at t = 0
+    ("", "on_path_tolerance", 1e-300, 3.99, True),
     ("", "stall_timeout", 1e-300, 1e8, True),
     ("rates", "sim_dt", 1e-5, 0.005, True),
     ("rates", "log_dt", 0.01, 1e8, True),
@@ -69,7 +71,11 @@ SHAPED = [
                                      "force = [0.0, 0.0, {v}]\n", 0.0, 1e4, 2e4),
     ("disturbances[0].sigma_xy", PATH + "[[disturbances]]\ntype = 'odometry_noise'\nstart = 0.0\nend = 1.0\n"
                                         "sigma_xy = {v}\n", 0.0, 1e3, 2e3),
-    ("sweep.base_offset_xy", PATH + "[sweep]\nbase_offset_xy = {v}\n", 0.0, 1e4, -1.0),
+    ("sweep.base_offset_xy", PATH + "[sweep]\nbase_offset_xy = {v}\n", 0.0, 1e4, 2e4),
+    ("sweep.disturbance_shift", PATH + "[sweep]\ndisturbance_shift = {v}\n", 0.0, 1e8, 2e8),
+    ("disturbances[0].bias", PATH + "[[disturbances]]\ntype = 'odometry_noise'\nstart = 0.0\nend = 1.0\n"
+                                    "bias = [{v}, 0.0, 0.0]\n", 0.0, 1e3, 2e3),
+    ("rates.ctrl_dt", PATH + "[rates]\nsim_dt = 1e-5\nctrl_dt = {v}\n", 1e-5, 0.1, 0.2),  # up to 10 000 steps a period
 ]
 # Angles are directions: any finite number of degrees is accepted and means its direction.
 ANGLES = [("start", "base", "[0.0, 0.0, {v}]"), ("obstacle", "yaw_deg", "{v}"), ("noise", "bias", "[0.0, 0.0, {v}]")]
@@ -95,10 +101,14 @@ def _run_or_refuse(tmp_path, text: str) -> None:
         line = str(err)
         assert "\n" not in line and line.startswith(f"{path}: ") and line.split(": ")[1].count(".") <= 2, line
         return
-    scenario = with_overrides(scenario, duration=min(scenario.duration, TICKS_S))
+    scenario = with_overrides(scenario, duration=max(min(scenario.duration, TICKS_S), scenario.rates.ctrl_dt))
     result = Runner(scenario).run()
     assert result.verdict.status != "fault", result.verdict  # nothing derived from the value is non-finite
     assert math.isfinite(result.min_distance)
+    json.dumps(result.summary(), allow_nan=False)  # and nothing in the summary
+    for name, values in result.telemetry.items():  # nor in the records
+        assert np.all(np.isfinite(values)), name
+    assert math.isnan(result.completed_at), result.verdict  # a 4 m path is not done in a few ticks
 
 
 def _value(lo: float, hi: float, u: float) -> float:
@@ -118,7 +128,7 @@ def test_a_value_across_the_accepted_range_runs_or_names_its_field(tmp_path, fie
     _run_or_refuse(tmp_path, _text(table, key, _value(lo, hi, u)))
 
 
-@settings(max_examples=18, deadline=None, derandomize=True, database=None,
+@settings(max_examples=40, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(field=st.sampled_from(SHAPED), u=st.one_of(st.sampled_from([0.0, 1.0]), st.floats(0.0, 1.0)))
 def test_a_shaped_value_across_its_accepted_range_runs_or_names_its_field(tmp_path, field, u):
