@@ -134,7 +134,7 @@ def _is_number(value: object) -> bool:
         return False
     try:
         float(value)
-    except (TypeError, ValueError, OverflowError):  # (an int too large for a float)
+    except Exception:  # TypeError, ValueError, OverflowError (an int too large), or a user's type's own
         return False
     return True
 

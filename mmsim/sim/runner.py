@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 import operator
-import struct
 import time
 from collections.abc import Callable
 
@@ -38,8 +37,8 @@ from mmsim.output.result import Result
 from mmsim.paths.tracking import PathSamples, ProgressTracker, distance_to_path
 from mmsim.scenario.types import Scenario
 from mmsim.sim.assembly import RunParts, assemble
-from mmsim.sim.controller_calls import (ControllerFailure, describe, describe_numbers, failure_of, malformed,
-                                        not_finite, telemetry_fields_problem)
+from mmsim.sim.controller_calls import (ControllerFailure, describe, describe_numbers, failure_of, not_finite,
+                                        telemetry_fields_problem)
 from mmsim.sim.ending import PACE_WINDOW_S, Ending, Fault, StallState, stall_reason, verdict_of
 from mmsim.sim.records import STEP_BLOCK, StepStats, TickRows
 
@@ -273,9 +272,8 @@ class Runner:
                 self._clipped[i] += 1
         try:  # the row of commands and telemetry, before anything moves: telemetry that is not numbers ends it
             self._rows32.stage((*ctrl, *out.telemetry))
-        except (struct.error, OverflowError, TypeError, ValueError):
-            fields = self.telemetry_fields
-            problem = malformed(out, len(fields), fields) or "returned telemetry that is not numbers"
+        except Exception:  # (struct.error, OverflowError, ..., or what a user's own number type raises)
+            problem = describe(out, self.telemetry_fields) or "returned telemetry that is not numbers"
             self._ending.controller_error = ControllerFailure(
                 t, "step", f"the controller {self.controller_name} {problem} at t = {t:.3f} s", None, ())
             return False

@@ -131,4 +131,7 @@ PLANTS = [
     Plant("an exception's control characters passed to the terminal", "mmsim/sim/controller_calls.py",
           'text = printable(" ".join(str(err).split()))', 'text = " ".join(str(err).split())',
           ("tests/test_controller_failures.py::test_a_failing_controller_ends_the_run_with_its_verdict[a_message_that_would_drive_the_terminal]",)),
+    Plant("a telemetry value whose own float() raises escapes the run", "mmsim/sim/runner.py",
+          "        except Exception:  # (struct.error, OverflowError, ...", "        except (TypeError, ValueError):  # (struct.error, OverflowError, ...",
+          ("tests/test_controller_answers.py",)),
 ]
