@@ -1,4 +1,6 @@
-"""`mmsim check [SCENARIO ...]`: run scenarios and fail if any violates the workspace or fails its task."""
+"""`mmsim check [SCENARIO ...]`: run scenarios and fail if any violates the workspace or fails its task. The
+`--junit` report is checked before the runs (its folder, not a scenario file) and, when it cannot be written
+after them, is one line and exit status 4, as `mmsim run`'s outputs."""
 
 from __future__ import annotations
 
@@ -7,7 +9,8 @@ import os
 import sys
 from pathlib import Path
 
-from mmsim.cli.common import check_output, sigterm_as_interrupt
+from mmsim.cli.common import (check_not_inputs, check_output, pin_outputs, say_failed_outputs, sigterm_as_interrupt,
+                              write_outputs)
 from mmsim.errors import EXIT_INTERRUPTED
 
 
@@ -44,6 +47,7 @@ def check(args: argparse.Namespace) -> int:
     from mmsim.scenario.shipped import scenario_dir, scenario_files
     from mmsim.testing import check_settings, judge, runner_for, worst_failure
 
+    pin_outputs(args, ("junit",))
     check_output(args.junit, "--junit")
     paths = list(args.scenarios)
     if not paths:  # the checkout's scenarios/ or the installed ones: say which
@@ -54,6 +58,7 @@ def check(args: argparse.Namespace) -> int:
         n = len(paths)
         print(f"mmsim: checking {n} scenario{'s' * (n != 1)} in {_shown(folder)}", flush=True)
     scenarios = [load_scenario(p) for p in paths]  # all, before running
+    check_not_inputs([("--junit", args.junit)], [sc.source for sc in scenarios])
     # Each scenario's [check] table, the flags in its place where given; every input checked first.
     checks = [check_settings(sc, controller=args.controller, ik=args.ik, duration=args.duration) for sc in scenarios]
     runners = [runner_for(sc, c) for sc, c in zip(scenarios, checks)]
@@ -76,6 +81,7 @@ def check(args: argparse.Namespace) -> int:
             print("            the controller's traceback (most recent call last):\n" + "".join(failure["traceback"]))
         if v.exit_status == EXIT_INTERRUPTED:
             break
+    failed = []
     if args.junit:
         from mmsim.output.junit import not_run_suite, scenario_suite, write_report
 
@@ -83,8 +89,9 @@ def check(args: argparse.Namespace) -> int:
                   for sc, c, o in zip(scenarios, checks, outcomes)]
         suites += [not_run_suite(sc.name, sc.source, "not run: the check was interrupted")
                    for sc in scenarios[len(outcomes):]]
-        write_report(args.junit, "mmsim check", suites, started)
+        failed = write_outputs([(f"the JUnit report {args.junit}",
+                                 lambda: write_report(args.junit, "mmsim check", suites, started))])
     worst = worst_failure(outcomes)
     line = closing_line([sc.name for sc in scenarios], outcomes)
     print(line, file=sys.stderr if worst is not None else sys.stdout)
-    return 0 if worst is None else worst.exit_status
+    return say_failed_outputs(failed, 0 if worst is None else worst.exit_status)

@@ -1,6 +1,7 @@
-"""What the commands share: one-line argparse errors, number types, output checks before running, SIGTERM as
-an interrupt, a standard output that a closed or full pipe does not turn into a traceback, and the one line
-that says why a run failed. The exit statuses are `mmsim.errors`' (one mapping from error kind to status)."""
+"""What the commands share: one-line argparse errors, number types, output checks before running (and each
+output written on its own after), SIGTERM as an interrupt, a standard output that a closed or full pipe does
+not turn into a traceback, and the one line that says why a run failed. The exit statuses are `mmsim.errors`'
+(one mapping from error kind to status)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import math
 import os
 import signal
 import sys
+from collections.abc import Callable
 
 from mmsim.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_OUTPUT, UsageError
 from mmsim.output.verdict import Verdict
@@ -63,6 +65,54 @@ def check_output(path: str | None, flag: str) -> None:
         raise UsageError(f"{flag} {path}: folder {folder} is not writable")
     if os.path.isdir(path):
         raise UsageError(f"{flag} {path}: is a folder")
+
+
+def pin_outputs(args: argparse.Namespace, names: tuple[str, ...]) -> None:
+    """Make the output paths args' attributes `names` hold absolute, against the working folder at the
+    command's start: a controller that changes folder (os.chdir) does not move an output. Joined, not
+    normalized, so that `link/..` means what the kernel makes of it."""
+    cwd = os.getcwd()
+    for name in names:
+        path = getattr(args, name, None)
+        if path:
+            setattr(args, name, os.path.join(cwd, path))
+
+
+def check_not_inputs(outputs: list[tuple[str, str | None]], inputs: list[str]) -> None:
+    """An output onto a scenario file (by any name: a symlink, a hard link) would replace it: UsageError
+    before the run. outputs: (flag, path); inputs: the scenario files read."""
+    for flag, path in outputs:
+        if path is None or _is_device(path):
+            continue
+        for source in inputs:
+            if _same_file(path, source):
+                raise UsageError(f"{flag} {path} is the scenario file {source}: give the output its own file")
+
+
+def _same_file(a: str, b: str) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # the output does not exist yet
+        return False
+
+
+def write_outputs(writes: list[tuple[str, Callable[[], None]]]) -> list[str]:
+    """Write each output on its own: (what, write) pairs, `what` naming it ("the table t.md"). The sentences
+    of those that could not be written (an OSError: a full disk), the others written all the same."""
+    failed = []
+    for what, write in writes:
+        try:
+            write()
+        except OSError as err:
+            failed.append(f"{what} could not be written ({err.strerror or err})")
+    return failed
+
+
+def say_failed_outputs(failed: list[str], status: int) -> int:
+    """One line on stderr per output that failed; the exit status: 4 for them, unless status already fails."""
+    for why in failed:
+        sys.stderr.write(f"mmsim: output failed: {why}\n")
+    return EXIT_OUTPUT if failed and status == EXIT_OK else status
 
 
 def check_distinct_outputs(outputs: list[tuple[str, str | None]]) -> None:

@@ -2,7 +2,9 @@
 processes, the table of their outcomes (printed, and `--out` as Markdown, CSV or JSON), and `--plot`.
 
 Everything is checked before anything runs (exit 2, one line): the scenarios (each loaded and checked
-against the robot), the controllers, the IK, the outputs' extensions and folders, matplotlib for `--plot`.
+against the robot), the controllers, the IK, the outputs' extensions and folders (none a scenario file),
+matplotlib for `--plot`. An output that cannot be written after the runs is one line, the others written, exit
+status 4 unless the verdict's is already non-zero.
 The exit status is the worst verdict's, as for `mmsim check`: 0 when every run held and completed.
 """
 
@@ -11,8 +13,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from mmsim.cli.common import (check_distinct_outputs, check_output, positive_float, positive_int, say_why,
-                              sigterm_as_interrupt)
+from mmsim.cli.common import (check_distinct_outputs, check_not_inputs, check_output, pin_outputs, positive_float,
+                              positive_int, say_failed_outputs, say_why, sigterm_as_interrupt, write_outputs)
 from mmsim.terminal import ProgressLine
 
 DEFAULT_CONTROLLERS = "printed,paper,guarded"
@@ -59,8 +61,7 @@ def compare(args: argparse.Namespace) -> int:
     from mmsim.compare import check_controllers, compare as run_compare, verdict_of
     from mmsim.control.registry import check_ik
     from mmsim.errors import UsageError
-    from mmsim.output.compare_table import markdown, render, table_format
-    from mmsim.output.files import write_atomic
+    from mmsim.output.compare_table import markdown, table_format
     from mmsim.scenario.loader import load_scenario, with_overrides
     from mmsim.scenario.shipped import scenario_dir, scenario_files
     from mmsim.sim.runner import Runner
@@ -68,6 +69,7 @@ def compare(args: argparse.Namespace) -> int:
     controllers = _controllers(args.controllers)
     check_controllers(controllers)
     check_ik(args.ik)
+    pin_outputs(args, ("out", "plot"))
     fmt = None
     if args.out:
         fmt = table_format(args.out)
@@ -77,7 +79,8 @@ def compare(args: argparse.Namespace) -> int:
 
         check_plot_output(args.plot)
         check_output(args.plot, "--plot")
-    check_distinct_outputs([("--out", args.out), ("--plot", args.plot)])
+    outputs = [("--out", args.out), ("--plot", args.plot)]
+    check_distinct_outputs(outputs)
     paths = list(args.scenarios)
     if not paths:
         folder = scenario_dir()
@@ -86,6 +89,7 @@ def compare(args: argparse.Namespace) -> int:
             raise UsageError(f"no scenario files (*.toml) in {folder}")
         print(f"mmsim: comparing {len(paths)} scenarios in {_shown(folder)}", flush=True)
     scenarios = [with_overrides(load_scenario(p), duration=args.duration) for p in paths]
+    check_not_inputs(outputs, [sc.source for sc in scenarios])
     names = [sc.name for sc in scenarios]
     if len(set(names)) < len(names):
         twice = sorted({n for n in names if names.count(n) > 1})
@@ -109,15 +113,28 @@ def compare(args: argparse.Namespace) -> int:
           f"{n - len(failed)} of {n} runs held and completed; {wall:.1f} s wall")
     payload = {"scenarios": names, "controllers": controllers, "ik": args.ik, "duration_s": args.duration,
                "wall_time_s": wall, "exit_status": verdict.exit_status, "verdict": verdict.as_dict(), "runs": rows}
-    if args.out:
-        text = render(payload, fmt)
-        write_atomic(args.out, lambda f: f.write(text.encode()))
-    if args.plot:
-        from mmsim.output.compare_plot import plot_compare
-
-        plot_compare(payload, args.plot)
+    status = say_failed_outputs(_write_outputs(args, payload, fmt), verdict.exit_status)
     if failed:
         first = next(r for r in rows if r["verdict"]["status"] == verdict.status)
         say_why(verdict, who=f"{len(failed)} of {n} runs failed; worst: {first['scenario']} under "
                 f"{first['controller']}: ")
-    return verdict.exit_status
+    return status
+
+
+def _write_outputs(args: argparse.Namespace, payload: dict, fmt: str | None) -> list[str]:
+    """--out and --plot, each on its own; the sentences of those that could not be written."""
+    from mmsim.output.compare_table import render
+    from mmsim.output.files import write_atomic
+
+    writes = []
+    if args.out:
+        text = render(payload, fmt)
+        writes.append((f"the table {args.out}", lambda: write_atomic(args.out, lambda f: f.write(text.encode()))))
+    if args.plot:
+        def plot() -> None:
+            from mmsim.output.compare_plot import plot_compare
+
+            plot_compare(payload, args.plot)
+
+        writes.append((f"the plot {args.plot}", plot))
+    return write_outputs(writes)

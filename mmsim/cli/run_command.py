@@ -1,6 +1,7 @@
 """`mmsim run SCENARIO.toml`: one scenario headless, with its summary, recording, video and plot.
 
-Every output is checked before the run (exit 2: its folder, its format, that no two share a file). After the
+Every output is checked before the run (exit 2: its folder, its format, that no two share a file and none is the
+scenario file), its path fixed against the folder the command started in. After the
 run each is written on its own: one that fails (a full disk) is one line saying which and why, the others are
 still written, and the exit status is 4 unless the run's own verdict already failed it.
 """
@@ -10,10 +11,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mmsim.cli.common import check_distinct_outputs, check_output, say_why, sigterm_as_interrupt
+from mmsim.cli.common import (check_distinct_outputs, check_not_inputs, check_output, pin_outputs, say_failed_outputs,
+                              say_why, sigterm_as_interrupt)
 from mmsim.cli.recording_options import check_plot, make_cli_recorder, serve_until_interrupted
 from mmsim.cli.video_options import video_recorder
-from mmsim.errors import EXIT_OK, EXIT_OUTPUT
 from mmsim.sim.ending import percent
 from mmsim.terminal import ProgressLine, bar_of
 
@@ -58,12 +59,14 @@ def run(args: argparse.Namespace) -> int:
     from mmsim.scenario.loader import load_scenario, with_overrides
     from mmsim.sim.runner import Runner
 
+    pin_outputs(args, ("rrd", "summary", "plot", "video"))
     outputs = [("--rrd", args.rrd), ("--summary", args.summary), ("--plot", args.plot), ("--video", args.video)]
     for flag, path in outputs[:3]:
         check_output(path, flag)
     check_distinct_outputs(outputs)
     check_plot(args.plot)
     scenario = with_overrides(load_scenario(args.scenario), duration=args.duration, seed=args.seed)
+    check_not_inputs(outputs, [scenario.source])
     video = video_recorder(args, scenario.duration)  # extension, size, packages and OpenGL checked
     rerun_recorder = make_cli_recorder(args)  # every viewer checked, before the run
     recorder = rerun_recorder
@@ -105,13 +108,11 @@ def run(args: argparse.Namespace) -> int:
         print(human_summary(summary, scenario.name))
         for line in written:
             print(line)
-    for why in failed:
-        sys.stderr.write(f"mmsim: output failed: {why}\n")
+    status = say_failed_outputs(failed, result.verdict.exit_status)
     if args.debug and result.controller_failure and result.controller_failure["traceback"]:
         sys.stderr.write("mmsim: the controller's traceback (most recent call last):\n"
                          + "".join(result.controller_failure["traceback"]))
     say_why(result.verdict)
     if rerun_recorder is not None and rerun_recorder.serving_url and not result.interrupted:
         serve_until_interrupted(rerun_recorder)
-    status = result.verdict.exit_status
-    return EXIT_OUTPUT if failed and status == EXIT_OK else status
+    return status

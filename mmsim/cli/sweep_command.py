@@ -1,4 +1,5 @@
-"""`mmsim sweep SCENARIO --trials N`: randomized trials, a table of the worst, and the per-trial JSON."""
+"""`mmsim sweep SCENARIO --trials N`: randomized trials, a table of the worst, and the per-trial JSON. The
+outputs are checked before the trials and written each on its own after them, as `mmsim run`'s."""
 
 from __future__ import annotations
 
@@ -8,7 +9,8 @@ import sys
 import time
 from collections.abc import Sequence
 
-from mmsim.cli.common import check_distinct_outputs, check_output, say_why, sigterm_as_interrupt
+from mmsim.cli.common import (check_distinct_outputs, check_not_inputs, check_output, pin_outputs, say_failed_outputs,
+                              say_why, sigterm_as_interrupt, write_outputs)
 from mmsim.output.verdict import STATUSES, Verdict
 from mmsim.terminal import ProgressLine
 
@@ -60,20 +62,21 @@ def format_table(rows: Sequence[dict]) -> list[str]:
 
 
 def sweep(args: argparse.Namespace) -> int:
-    from mmsim.output.files import write_json_atomic
     from mmsim.scenario.loader import load_scenario, with_overrides
     from mmsim.scenario.types import Sweep
-    from mmsim.sweep import SweepInterrupted, aggregate, draw_trials, run_trials, window_names
+    from mmsim.sweep import SweepInterrupted, aggregate, draw_trials, run_trials
 
-    check_output(args.out, "--out")
-    check_output(args.plot, "--plot")
-    check_output(args.junit, "--junit")
-    check_distinct_outputs([("--out", args.out), ("--plot", args.plot), ("--junit", args.junit)])
+    pin_outputs(args, ("out", "plot", "junit"))
+    outputs = [("--out", args.out), ("--plot", args.plot), ("--junit", args.junit)]
+    for flag, path in outputs:
+        check_output(path, flag)
+    check_distinct_outputs(outputs)
     if args.plot:
         from mmsim.output.sweep_plot import check_plotting
 
         check_plotting(args.plot)
     scenario = with_overrides(load_scenario(args.scenario), duration=args.duration)
+    check_not_inputs(outputs, [scenario.source])
     if scenario.sweep == Sweep():
         sys.stderr.write(f"mmsim: note: {args.scenario} declares no [sweep] ranges; the trials differ only "
                          "in their noise seed\n")
@@ -118,31 +121,55 @@ def sweep(args: argparse.Namespace) -> int:
     failing = sorted((r for r in rows if r["verdict"]["status"] != "ok"), key=_rank)
     for row in failing[:REASONS_SHOWN]:
         print(f"  trial {row['index']}: {row['verdict']['status']}: {row['verdict']['reason']}")
+    failed = []
     if args.out or args.plot or args.junit:
-        sw = scenario.sweep
-        payload = {  # what --out writes and --plot draws
-            "scenario": scenario.name, "source": scenario.source, "controller": args.controller,
-            "ik": args.ik, "seed": args.seed, "n_trials": len(rows), "duration_s": scenario.duration,
-            "ray": args.ray is not None, "wall_time_s": wall, "exit_status": verdict.exit_status,
-            "interrupted": interrupted is not None, "unfinished_trials": interrupted or [],
-            "sweep": {"base_offset_xy_m": sw.base_offset_xy, "base_offset_yaw_deg": math.degrees(sw.base_offset_yaw),
-                      "disturbance_shift_s": sw.disturbance_shift,
-                      "disturbance_duration_scale": list(sw.disturbance_duration_scale),
-                      "disturbance_magnitude_scale": list(sw.disturbance_magnitude_scale),
-                      "parameters": {name: [lo, hi] for name, lo, hi in sw.parameters}},
-            "windows": window_names(scenario), "aggregate": totals, "trials": rows}
-        if args.out:
-            write_json_atomic(args.out, payload)
-        if args.plot:
-            from mmsim.output.sweep_plot import plot_sweep
-
-            plot_sweep(payload, args.plot)
-        if args.junit:
-            from mmsim.output.junit import sweep_suite, write_report
-
-            write_report(args.junit, "mmsim sweep", [sweep_suite(payload)], started)
+        failed = _write_outputs(args, _payload(args, scenario, rows, totals, verdict, wall, interrupted), started)
+    status = say_failed_outputs(failed, verdict.exit_status)
     if interrupted is not None:
         say_why(verdict)
     elif failing:
         say_why(verdict, who=f"{len(failing)} of {len(rows)} trials failed; worst: ")
-    return verdict.exit_status
+    return status
+
+
+def _payload(args: argparse.Namespace, scenario, rows: list[dict], totals: dict, verdict: Verdict, wall: float,
+             interrupted: list[int] | None) -> dict:
+    """What --out writes, --plot draws and --junit reports."""
+    from mmsim.sweep import window_names
+
+    sw = scenario.sweep
+    return {
+        "scenario": scenario.name, "source": scenario.source, "controller": args.controller,
+        "ik": args.ik, "seed": args.seed, "n_trials": len(rows), "duration_s": scenario.duration,
+        "ray": args.ray is not None, "wall_time_s": wall, "exit_status": verdict.exit_status,
+        "interrupted": interrupted is not None, "unfinished_trials": interrupted or [],
+        "sweep": {"base_offset_xy_m": sw.base_offset_xy, "base_offset_yaw_deg": math.degrees(sw.base_offset_yaw),
+                  "disturbance_shift_s": sw.disturbance_shift,
+                  "disturbance_duration_scale": list(sw.disturbance_duration_scale),
+                  "disturbance_magnitude_scale": list(sw.disturbance_magnitude_scale),
+                  "parameters": {name: [lo, hi] for name, lo, hi in sw.parameters}},
+        "windows": window_names(scenario), "aggregate": totals, "trials": rows}
+
+
+def _write_outputs(args: argparse.Namespace, payload: dict, started: float) -> list[str]:
+    """--out, --plot and --junit, each on its own; the sentences of those that could not be written."""
+    from mmsim.output.files import write_json_atomic
+
+    writes = []
+    if args.out:
+        writes.append((f"the trials table {args.out}", lambda: write_json_atomic(args.out, payload)))
+    if args.plot:
+        def plot() -> None:
+            from mmsim.output.sweep_plot import plot_sweep
+
+            plot_sweep(payload, args.plot)
+
+        writes.append((f"the plot {args.plot}", plot))
+    if args.junit:
+        def junit() -> None:
+            from mmsim.output.junit import sweep_suite, write_report
+
+            write_report(args.junit, "mmsim sweep", [sweep_suite(payload)], started)
+
+        writes.append((f"the JUnit report {args.junit}", junit))
+    return write_outputs(writes)

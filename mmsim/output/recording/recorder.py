@@ -48,6 +48,9 @@ from mmsim.output.recording.viewers import (DEFAULT_GRPC_PORT, Viewer, Watch, co
 from mmsim.scenario.types import WINDOW_KINDS
 
 VIEWER_FLUSH_TIMEOUT_S = 2.0  # end() waits at most this long for a viewer (gRPC) to take the data [s]
+# The file: waited for FILE_WAIT_S at a time, given up when it is on a full disk or has not grown for FILE_STALL_S.
+FILE_WAIT_S = 0.5
+FILE_STALL_S = 30.0
 # Batches: each has a fixed cost of a few ms (about 25 send_columns calls, a wait for the file; see
 # benchmarks/bench_recording.py), so frames are sent once SEND_PERIOD_S of wall time has passed since the last
 # batch (bounding the viewer's lag and what a killed process loses), or when the buffer of BATCH_FRAMES frames
@@ -271,23 +274,77 @@ class RerunRecorder:
         if self._file is None:
             return
         try:
-            self._file.flush(timeout_sec=1e38)
+            self._wait_for_file()
         except RuntimeError as err:
-            file, self._file = self._file, None
-            self._streams.remove(file)
-            self._tee.streams = self._streams
+            self._give_up_file(err)
+        except _FileStuck as stuck:
+            self._give_up_file(stuck, stuck=True)
+
+    def _wait_for_file(self) -> None:
+        """Return once the file has everything sent. RuntimeError: its writer stopped and said so; _FileStuck: it
+        stopped without saying so (rerun then waits forever), seen as no room left or no growth for FILE_STALL_S."""
+        size, since = _size(self.rrd), time.monotonic()
+        while True:
+            t0 = time.monotonic()
+            try:
+                self._file.flush(timeout_sec=FILE_WAIT_S)
+                return
+            except RuntimeError:
+                if time.monotonic() - t0 < 0.9 * FILE_WAIT_S:  # not a timeout: the writer stopped
+                    raise
+            now = _size(self.rrd)
+            if now != size:
+                size, since = now, time.monotonic()
+            elif _disk_full(self.rrd):
+                raise _FileStuck("the disk is full")
+            elif time.monotonic() - since > FILE_STALL_S:
+                raise _FileStuck(f"rerun: nothing written for {FILE_STALL_S:g} s")
+
+    def _give_up_file(self, err: Exception, stuck: bool = False) -> None:
+        """Go on without the file, with `file_error` saying why."""
+        file, self._file = self._file, None
+        self._streams.remove(file)
+        self._tee.streams = self._streams
+        if stuck:
+            _abandon(file)
+        else:
             try:
                 file.disconnect()
             except Exception:  # it is gone already; the reason is what matters
                 pass
-            folder = os.path.dirname(os.path.abspath(self.rrd))
-            try:
-                full = shutil.disk_usage(folder).free == 0
-            except OSError:
-                full = False
-            why = "the disk is full" if full else f"rerun: {' '.join(str(err).split())}"
-            self.file_error = (f"the recording {self.rrd} could not be written past t = {self._t_last:.1f} s ({why}); "
-                               "it holds the frames written until then")
+        why = str(err) if stuck else ("the disk is full" if _disk_full(self.rrd)
+                                      else f"rerun: {' '.join(str(err).split())}")
+        self.file_error = (f"the recording {self.rrd} could not be written past t = {self._t_last:.1f} s ({why}); "
+                           "it holds the frames written until then")
+
+
+class _FileStuck(Exception):
+    """The file's writer stopped with data still to write, and rerun's flush waits for it forever."""
+
+
+def _size(path: str) -> int | None:
+    try:
+        return os.stat(path).st_size
+    except OSError:
+        return None
+
+
+def _disk_full(path: str) -> bool:
+    try:
+        return shutil.disk_usage(os.path.dirname(os.path.abspath(path))).free == 0
+    except OSError:
+        return False
+
+
+def _abandon(stream: rr.RecordingStream) -> None:
+    """Leave a stream whose file writer is stuck: rerun waits for it forever in a flush that cannot end
+    (its writer stopped with a flush queued), and so would disconnecting or dropping the stream and rerun's
+    exit hook (it disconnects every stream). The stream is kept for the life of the process, never freed, and
+    rerun's exit hook is taken off: mmsim closes its other streams itself (`end`, `close`)."""
+    import ctypes
+
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(stream))  # never freed: freeing it would wait for the writer
+    rr.unregister_shutdown()
 
 
 class _Tee:

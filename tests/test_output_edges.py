@@ -1,0 +1,162 @@
+"""Outputs at their edges: an output onto the scenario file it reads (by any name), a disk that fills while the
+recording is written, a full disk for the outputs of sweep, compare and check, and a controller that changes
+the working folder during the run. Each ends in one line and a documented exit status, nothing lost."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mmsim.cli import main
+from mmsim.errors import EXIT_BAD_INPUT, EXIT_OUTPUT
+
+REPO = Path(__file__).resolve().parent.parent
+PATH = '[path]\ntype = "line"\nstart = [0.55, -0.15, 0.95]\nend = [{x}, -0.15, 0.95]\n'
+SHORT = "duration = 0.3\n" + PATH.format(x=3.55)  # incomplete in 0.3 s
+DONE = "duration = 40\n" + PATH.format(x=0.85)  # completes: a run that holds, exit 0 but for its outputs
+
+
+def _scenario(tmp_path: Path, text: str = SHORT, name: str = "in.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _mount_tmpfs(folder: Path, size: str) -> None:
+    """A small tmpfs at folder (skip unless root and mount works)."""
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    folder.mkdir()
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs: {proc.stderr.strip()}")
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    folder = tmp_path / "small"
+    _mount_tmpfs(folder, "200k")  # a 1 s run's recording is about 340 kB
+    yield folder
+    subprocess.run(["umount", "-l", str(folder)], capture_output=True)
+
+
+# --- an output onto the scenario file --------------------------------------------------------------------
+
+def _links(tmp_path: Path, scenario: Path) -> None:
+    os.symlink(scenario, tmp_path / "link.json")
+    os.symlink(scenario, tmp_path / "link.png")
+    os.symlink(scenario, tmp_path / "link.mp4")
+    os.link(scenario, tmp_path / "hard.png")
+    os.link(scenario, tmp_path / "hard.xml")
+    os.link(scenario, tmp_path / "hard.md")
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["run", "in.toml", "--summary", "in.toml"], "--summary"),
+    (["run", "in.toml", "--rrd", "./in.toml"], "--rrd"),
+    (["run", "in.toml", "--summary", "link.json"], "--summary"),
+    (["run", "in.toml", "--plot", "hard.png"], "--plot"),
+    (["run", "in.toml", "--video", "link.mp4"], "--video"),
+    (["sweep", "in.toml", "--trials", "1", "--workers", "1", "--out", "in.toml"], "--out"),
+    (["sweep", "in.toml", "--trials", "1", "--workers", "1", "--junit", "hard.xml"], "--junit"),
+    (["sweep", "in.toml", "--trials", "1", "--workers", "1", "--plot", "link.png"], "--plot"),
+    (["check", "in.toml", "--junit", "in.toml"], "--junit"),
+    (["compare", "in.toml", "--controllers", "guarded", "--workers", "1", "--out", "hard.md"], "--out"),
+    (["compare", "in.toml", "--controllers", "guarded", "--workers", "1", "--plot", "link.png"], "--plot"),
+])
+def test_an_output_onto_the_scenario_file_is_bad_input_before_the_run(tmp_path, monkeypatch, capsys, argv, flag):
+    scenario = _scenario(tmp_path)
+    _links(tmp_path, scenario)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"mmsim: {flag} ") and "is the scenario file" in err, err
+    assert scenario.read_text() == SHORT  # the scenario is kept
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing ran, nothing was written
+
+
+# --- a disk that fills while the recording is written ----------------------------------------------------
+
+def test_a_disk_that_fills_during_the_recording_is_one_line_and_the_summary_is_written(tmp_path, small_disk):
+    scenario, summary, rrd = _scenario(tmp_path), tmp_path / "s.json", small_disk / "r.rrd"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (str(REPO), os.environ.get("PYTHONPATH"))))}
+    try:  # (this checkout's mmsim, whatever is installed)
+        proc = subprocess.run([sys.executable, "-m", "mmsim", "run", str(scenario), "--duration", "1", "--quiet",
+                               "--rrd", str(rrd), "--summary", str(summary)], cwd=tmp_path, capture_output=True,
+                              text=True, timeout=120, env=env)
+    except subprocess.TimeoutExpired:
+        pytest.fail("mmsim run hung on the full disk (in rerun's flush)")
+    failed = [ln for ln in proc.stderr.splitlines() if "output failed" in ln]
+    assert len(failed) == 1 and f"the recording {rrd} could not be written" in failed[0], proc.stderr
+    assert "(the disk is full)" in failed[0] and "Traceback" not in proc.stderr
+    assert proc.returncode == 1  # the run's own verdict (incomplete) comes first
+    assert json.loads(summary.read_text())["verdict"]["status"] == "incomplete"
+
+
+# --- a full disk for the outputs of sweep, compare and check ---------------------------------------------
+
+@pytest.mark.parametrize("argv, what", [
+    (["sweep", "done.toml", "--trials", "1", "--workers", "1", "--out", "full.json", "--plot", "ok.png"],
+     "the trials table"),
+    (["sweep", "done.toml", "--trials", "1", "--workers", "1", "--junit", "full.xml", "--out", "ok.json"],
+     "the JUnit report"),
+    (["compare", "done.toml", "--controllers", "guarded", "--workers", "1", "--out", "full.md", "--plot", "ok.png"],
+     "the table"),
+    (["compare", "done.toml", "--controllers", "guarded", "--workers", "1", "--plot", "full.png", "--out", "ok.md"],
+     "the plot"),
+    (["check", "done.toml", "--junit", "full.xml"], "the JUnit report"),
+])
+def test_an_output_on_a_full_disk_is_one_line_the_others_written_and_exit_4(tmp_path, monkeypatch, capsys, argv,
+                                                                             what):
+    if not os.path.exists("/dev/full"):
+        pytest.skip("no /dev/full")
+    _scenario(tmp_path, DONE, "done.toml")
+    full = next(a for a in argv if a.startswith("full."))
+    os.symlink("/dev/full", tmp_path / full)  # written through: No space left on device
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == EXIT_OUTPUT
+    err = capsys.readouterr().err
+    failed = [ln for ln in err.splitlines() if "output failed" in ln]
+    assert failed == [f"mmsim: output failed: {what} {tmp_path / full} could not be written (No space left on "
+                      "device)"], err
+    assert "Traceback" not in err
+    assert all((tmp_path / a).stat().st_size > 0 for a in argv if a.startswith("ok."))
+
+
+# --- a controller that changes the working folder --------------------------------------------------------
+
+CHDIR = '''
+import os
+from mmsim.control import Command, Controller, Tick
+
+class Chdir(Controller):
+    telemetry_fields = ()
+
+    def reset(self, observation):
+        pass
+
+    def step(self, observation):
+        os.chdir(os.environ["MMSIM_ELSEWHERE"])
+        return Tick(Command(0.0, 0.0, (0.0,) * 6), ())
+'''
+
+
+def test_outputs_stay_where_the_command_started_when_the_controller_changes_folder(tmp_path, monkeypatch):
+    here, elsewhere = tmp_path / "here", tmp_path / "elsewhere"
+    here.mkdir()
+    elsewhere.mkdir()
+    (here / "moving.py").write_text(CHDIR)
+    scenario = _scenario(here)
+    monkeypatch.setenv("MMSIM_ELSEWHERE", str(elsewhere))
+    monkeypatch.chdir(here)
+    main(["run", str(scenario), "--controller", "moving:Chdir", "--quiet", "--summary", "s.json", "--rrd", "r.rrd"])
+    assert os.getcwd() == str(elsewhere)  # the controller did move
+    assert (here / "s.json").is_file() and (here / "r.rrd").is_file()
+    assert list(elsewhere.iterdir()) == []
