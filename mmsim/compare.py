@@ -39,12 +39,13 @@ def check_controllers(specs: Sequence[str]) -> list[str]:
 
     if not specs:
         raise UsageError("--controllers: no controller named")
-    seen = set()
+    seen: dict[object, str] = {}
     for spec in specs:
-        if spec in seen:
-            raise UsageError(f"--controllers: {spec} is named twice")
-        seen.add(spec)
-        controller_class(spec)
+        cls = controller_class(spec)
+        if cls in seen:  # by the class: a name and its MODULE:CLASS are one controller
+            same = "" if seen[cls] == spec else f" (as {seen[cls]})"
+            raise UsageError(f"--controllers: {spec} is named twice{same}")
+        seen[cls] = spec
     return [portable_spec(s) for s in specs]
 
 

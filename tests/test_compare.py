@@ -176,6 +176,8 @@ BAD = {
     "out folder": (["--out", "{tmp}/no/t.md"], "folder {tmp}/no does not exist"),
     "controller": (["--controllers", "guarded,magic"], "unknown controller 'magic'"),
     "twice": (["--controllers", "guarded,paper,guarded"], "--controllers: guarded is named twice"),
+    "twice by two names": (["--controllers", "guarded,mmsim.control.guarded:GuardedController"],
+                           "--controllers: mmsim.control.guarded:GuardedController is named twice (as guarded)"),
     "empty name": (["--controllers", "guarded,,paper"], "an empty name"),
     "scenario": (["no_such_scenario"], "no_such_scenario: no scenario of that name"),
     "infeasible": (["{tmp}/far.toml"], "far.toml: path"),

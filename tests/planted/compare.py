@@ -73,4 +73,7 @@ PLANTS = [
           "            wrist_rates, _ = self.orientation.limit(q, tuple(float(v[i]) for i in rb.dof_adr[6:9]))",
           "            wrist_rates = tuple(float(v[i]) for i in rb.dof_adr[6:9])",
           (f"{WB_TESTS}::test_the_released_wrist_keeps_the_orientation_laws_stops",)),
+    Plant("a controller compared with itself under two names", "mmsim/compare.py",
+          "        if cls in seen:  # by the class", "        if spec in seen.values():  # by the class",
+          ("tests/test_compare.py::test_bad_input_is_exit_2_with_one_line_before_anything_runs",)),
 ]
