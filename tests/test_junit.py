@@ -129,11 +129,17 @@ def test_an_interrupted_check_reports_the_scenarios_it_did_not_run(files, capsys
     assert capsys.readouterr().err.splitlines()[-1] == "mmsim: 0 of 2 scenarios held; first did not (interrupted); 1 not run"
 
 
-def test_sweep_reports_a_case_a_trial(files):
+def _sweep(files, controller: str, trials: int) -> tuple[int, Path, Path]:
+    """(exit status, the report, the trials' JSON) of a short swept line under one of ctrl.py's controllers."""
     swept = write(files.folder, "swept", "duration = 1.5\n" + LINE + "[sweep]\nbase_offset_xy = 0.01\n")
     report, out = files.folder / "report.xml", files.folder / "trials.json"
-    code = main(["sweep", str(swept), "--trials", "2", "--workers", "1", "--controller",
-                 f"{files.folder / 'ctrl.py'}:Fold", "--out", str(out), "--junit", str(report)])
+    code = main(["sweep", str(swept), "--trials", str(trials), "--workers", "1", "--controller",
+                 f"{files.folder / 'ctrl.py'}:{controller}", "--out", str(out), "--junit", str(report)])
+    return code, report, out
+
+
+def test_sweep_reports_a_case_a_trial(files):
+    code, report, out = _sweep(files, "Fold", 2)
     assert code == 1
     SCHEMA.validate(str(report))
     rows = json.loads(out.read_text())["trials"]
@@ -151,10 +157,7 @@ def test_sweep_reports_a_case_a_trial(files):
 def test_an_interrupted_sweep_reports_the_trials_it_did_not_finish_as_skipped(files, capsys):
     """Still a case a trial: the finished one with its outcome, the one interrupted and those never begun
     skipped (before, they had no case at all)."""
-    swept = write(files.folder, "swept", "duration = 1.5\n" + LINE + "[sweep]\nbase_offset_xy = 0.01\n")
-    report, out = files.folder / "report.xml", files.folder / "trials.json"
-    code = main(["sweep", str(swept), "--trials", "4", "--workers", "1", "--controller",
-                 f"{files.folder / 'ctrl.py'}:CtrlCInTheSecondRun", "--out", str(out), "--junit", str(report)])
+    code, report, out = _sweep(files, "CtrlCInTheSecondRun", 4)
     assert code == 130
     SCHEMA.validate(str(report))
     table = json.loads(out.read_text())
