@@ -160,3 +160,116 @@ def test_outputs_stay_where_the_command_started_when_the_controller_changes_fold
     assert os.getcwd() == str(elsewhere)  # the controller did move
     assert (here / "s.json").is_file() and (here / "r.rrd").is_file()
     assert list(elsewhere.iterdir()) == []
+
+
+# --- outputs named as folders, onto a controller's file, through pipes; a bad controller keeps the files ---
+
+BASE_CONTROLLER = '''
+import sys
+from mmsim.control import Command, Controller, Tick
+
+class Still(Controller):
+    telemetry_fields = ()
+
+    def reset(self, observation):
+        pass
+
+    def step(self, observation):
+        return Tick(Command(0.0, 0.0, (0.0,) * 6), ())
+
+class ClosesStdout(Still):
+    def reset(self, observation):
+        sys.stdout.close()
+'''
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["run", "in.toml", "--summary", "in.toml/"], "--summary"),  # the scenario, through a trailing slash
+    (["run", "in.toml", "--summary", "new/"], "--summary"),  # a folder's name that is no folder
+    (["check", "in.toml", "--junit", "in.toml/"], "--junit"),
+    (["sweep", "in.toml", "--trials", "1", "--workers", "1", "--out", "new/"], "--out"),
+])
+def test_an_output_named_as_a_folder_is_bad_input_before_the_run(tmp_path, monkeypatch, capsys, argv, flag):
+    """A trailing slash is a folder's name: refused (it got past the scenario-file check and replaced the
+    scenario, or was written as the file `new`)."""
+    scenario = _scenario(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{flag} " in err and "ends with a slash" in err, err
+    assert scenario.read_text() == SHORT and sorted(p.name for p in tmp_path.iterdir()) == ["in.toml"]
+
+
+@pytest.mark.parametrize("flag", ["--summary", "--rrd"])
+def test_an_output_onto_the_controllers_file_is_bad_input_and_a_bad_controller_empties_no_file(
+        tmp_path, monkeypatch, capsys, flag):
+    _scenario(tmp_path)
+    (tmp_path / "mine.py").write_text(BASE_CONTROLLER)
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "in.toml", "--quiet", "--controller", "mine.py:Still", flag, "mine.py"]) == EXIT_BAD_INPUT
+    assert "is the controller's file" in capsys.readouterr().err and (tmp_path / "mine.py").read_text() == BASE_CONTROLLER
+    (tmp_path / "old.rrd").write_bytes(b"x" * 1000)  # a recording of an earlier run
+    for bad in ("nosuch:X", "mine.py:Missing", f"{tmp_path / 'in.toml'}:X"):
+        assert main(["run", "in.toml", "--quiet", "--controller", bad, "--rrd", "old.rrd"]) == EXIT_BAD_INPUT
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "Traceback" not in err, err
+        assert (tmp_path / "old.rrd").read_bytes() == b"x" * 1000  # not emptied by the recorder's sink
+    assert "is not a Python file" in err  # a scenario file given as the controller's module
+
+
+def test_an_output_through_a_pipe_is_written_through_and_a_closed_stdout_is_quiet(tmp_path):
+    """--summary /dev/stdout with stdout a pipe (it resolved to /proc/self/fd/pipe:[N], exit 4), and a controller
+    that closes sys.stdout (mmsim's own traceback)."""
+    scenario = _scenario(tmp_path)
+    (tmp_path / "mine.py").write_text(BASE_CONTROLLER)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (str(REPO), os.environ.get("PYTHONPATH"))))}
+    proc = subprocess.run([sys.executable, "-m", "mmsim", "run", str(scenario), "--quiet", "--summary", "/dev/stdout"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 1 and json.loads(proc.stdout)["verdict"]["status"] == "incomplete", proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "mmsim", "run", str(scenario), "--controller", "mine.py:ClosesStdout",
+                           "--summary", "s.json"], cwd=tmp_path, capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert json.loads((tmp_path / "s.json").read_text())["verdict"]["status"] == "incomplete"
+
+
+def test_a_symlink_that_loops_or_leads_nowhere_and_a_name_too_long_are_bad_input_before_the_run(
+        tmp_path, monkeypatch, capsys):
+    _scenario(tmp_path)
+    os.symlink("loop.json", tmp_path / "loop.json")
+    os.symlink(tmp_path / "no" / "where.json", tmp_path / "nowhere.json")
+    monkeypatch.chdir(tmp_path)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    for target, words in (("loop.json", "is a symlink that loops"), ("nowhere.json", "does not exist"),
+                          ("x" * 300 + ".json", "longer than the 255 bytes")):
+        assert main(["run", "in.toml", "--quiet", "--summary", target]) == EXIT_BAD_INPUT
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and words in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_a_sigterm_while_the_run_is_set_up_is_an_interrupt(tmp_path, monkeypatch, capsys):
+    """Exit 130 with its line, as Ctrl-C (it was 143 and silent before the run loop)."""
+    import signal
+
+    import mmsim.scenario.loader as loader
+
+    scenario = _scenario(tmp_path)
+    load = loader.load_scenario
+
+    def load_then_term(path, *args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)
+        return load(path, *args, **kwargs)
+
+    class Unhandled(Exception):
+        pass
+
+    def unhandled(signum, frame):  # what the test gets if the command left SIGTERM to this (not to its own)
+        raise Unhandled
+
+    monkeypatch.setattr(loader, "load_scenario", load_then_term)
+    old = signal.signal(signal.SIGTERM, unhandled)
+    try:
+        assert main(["run", str(scenario), "--quiet", "--summary", str(tmp_path / "s.json")]) == 130
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    assert "interrupted" in capsys.readouterr().err

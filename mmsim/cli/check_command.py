@@ -9,8 +9,8 @@ import os
 import sys
 from pathlib import Path
 
-from mmsim.cli.common import (check_not_inputs, check_output, pin_outputs, say_failed_outputs, sigterm_as_interrupt,
-                              write_outputs)
+from mmsim.cli.common import (check_not_inputs, check_output, controller_files, pin_outputs, say_failed_outputs,
+                              sigterm_as_interrupt, write_outputs)
 from mmsim.errors import EXIT_INTERRUPTED
 
 
@@ -47,6 +47,7 @@ def check(args: argparse.Namespace) -> int:
     from mmsim.scenario.shipped import scenario_dir, scenario_files
     from mmsim.testing import check_settings, judge, runner_for, worst_failure
 
+    sigterm_as_interrupt()  # from the start: a SIGTERM while the scenarios load is an interrupt too
     pin_outputs(args, ("junit",))
     check_output(args.junit, "--junit")
     paths = list(args.scenarios)
@@ -58,11 +59,11 @@ def check(args: argparse.Namespace) -> int:
         n = len(paths)
         print(f"mmsim: checking {n} scenario{'s' * (n != 1)} in {_shown(folder)}", flush=True)
     scenarios = [load_scenario(p) for p in paths]  # all, before running
-    check_not_inputs([("--junit", args.junit)], [sc.source for sc in scenarios])
     # Each scenario's [check] table, the flags in its place where given; every input checked first.
     checks = [check_settings(sc, controller=args.controller, ik=args.ik, duration=args.duration) for sc in scenarios]
+    check_not_inputs([("--junit", args.junit)], [sc.source for sc in scenarios]
+                     + controller_files([c.controller for c in checks]))
     runners = [runner_for(sc, c) for sc, c in zip(scenarios, checks)]
-    sigterm_as_interrupt()
     started = time.time()
     outcomes = []
     for sc, runner, settings in zip(scenarios, runners, checks):

@@ -6,6 +6,7 @@ not turn into a traceback, and the one line that says why a run failed. The exit
 from __future__ import annotations
 
 import argparse
+import errno
 import math
 import os
 import signal
@@ -13,6 +14,7 @@ import sys
 from collections.abc import Callable
 
 from mmsim.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_OUTPUT, UsageError
+from mmsim.output.files import output_target
 from mmsim.output.verdict import Verdict
 
 
@@ -55,16 +57,39 @@ seed_number = number(int, 0, inclusive=True, maximum=2**63 - 1)  # the scenario 
 
 
 def check_output(path: str | None, flag: str) -> None:
-    """Fail before running, not after, when an output cannot be written."""
+    """Fail before running, not after, when an output cannot be written: a folder's name (a trailing slash
+    too), a symlink that loops or into a folder that does not exist, a file name longer than its file system
+    takes, a folder that does not exist or is not writable."""
     if path is None:
         return
-    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise UsageError(f"{flag} {path}: is a folder")
+    if path.endswith(("/", os.sep)):
+        raise UsageError(f"{flag} {path}: ends with a slash, as a folder's name does; give the file's name")
+    if os.path.islink(path) and not os.path.exists(path):
+        try:
+            os.path.realpath(path, strict=True)
+        except OSError as err:
+            if err.errno == errno.ELOOP:
+                raise UsageError(f"{flag} {path}: is a symlink that loops") from None
+    target, through = output_target(path)  # a symlink's target is the file written
+    if through:
+        return  # a device or a pipe that exists: written through, not created
+    folder = os.path.dirname(os.path.abspath(target))
     if not os.path.isdir(folder):
         raise UsageError(f"{flag} {path}: folder {folder} does not exist")
     if not os.access(folder, os.W_OK):
         raise UsageError(f"{flag} {path}: folder {folder} is not writable")
-    if os.path.isdir(path):
-        raise UsageError(f"{flag} {path}: is a folder")
+    longest = _name_max(folder)
+    if len(os.fsencode(os.path.basename(target))) > longest:
+        raise UsageError(f"{flag} {path}: the file name is longer than the {longest} bytes its file system takes")
+
+
+def _name_max(folder: str) -> int:
+    try:
+        return os.pathconf(folder, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        return 255
 
 
 def pin_outputs(args: argparse.Namespace, names: tuple[str, ...]) -> None:
@@ -79,14 +104,25 @@ def pin_outputs(args: argparse.Namespace, names: tuple[str, ...]) -> None:
 
 
 def check_not_inputs(outputs: list[tuple[str, str | None]], inputs: list[str]) -> None:
-    """An output onto a scenario file (by any name: a symlink, a hard link) would replace it: UsageError
-    before the run. outputs: (flag, path); inputs: the scenario files read."""
+    """An output onto an input (a scenario file or a controller's, by any name: a symlink, a hard link) would
+    replace it: UsageError before the run. outputs: (flag, path); inputs: the files read."""
     for flag, path in outputs:
         if path is None or _is_device(path):
             continue
         for source in inputs:
             if _same_file(path, source):
-                raise UsageError(f"{flag} {path} is the scenario file {source}: give the output its own file")
+                what = "controller's file" if source.endswith(".py") else "scenario file"
+                raise UsageError(f"{flag} {path} is the {what} {source}: give the output its own file")
+
+
+def controller_files(specs) -> list[str]:
+    """The files of the `FILE.py:CLASS` controllers among specs: inputs, which no output may replace."""
+    files = []
+    for spec in specs:
+        module = spec.rpartition(":")[0] if isinstance(spec, str) else ""
+        if (module.endswith(".py") or os.sep in module) and os.path.isfile(module):
+            files.append(module)
+    return files
 
 
 def _same_file(a: str, b: str) -> bool:
@@ -163,6 +199,8 @@ class Stdout:
         except OSError as err:
             self.error = err.strerror or str(err)
             self._silence()
+        except ValueError:  # the stream was closed under us (a user's controller closed sys.stdout): quiet
+            self.reader_gone = True
 
     def _silence(self) -> None:
         """Point the file descriptor at /dev/null, so the buffer's last flush at exit cannot fail again."""

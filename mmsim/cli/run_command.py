@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mmsim.cli.common import (check_distinct_outputs, check_not_inputs, check_output, pin_outputs, say_failed_outputs,
-                              say_why, sigterm_as_interrupt)
+from mmsim.cli.common import (check_distinct_outputs, check_not_inputs, check_output, controller_files, pin_outputs,
+                              say_failed_outputs, say_why, sigterm_as_interrupt)
 from mmsim.cli.recording_options import check_plot, make_cli_recorder, serve_until_interrupted
 from mmsim.cli.video_options import video_recorder
 from mmsim.sim.ending import percent
@@ -59,6 +59,9 @@ def run(args: argparse.Namespace) -> int:
     from mmsim.scenario.loader import load_scenario, with_overrides
     from mmsim.sim.runner import Runner
 
+    from mmsim.control.registry import check_ik, controller_class
+
+    sigterm_as_interrupt()  # from the start: a SIGTERM during the set-up is an interrupt too
     pin_outputs(args, ("rrd", "summary", "plot", "video"))
     outputs = [("--rrd", args.rrd), ("--summary", args.summary), ("--plot", args.plot), ("--video", args.video)]
     for flag, path in outputs[:3]:
@@ -66,7 +69,9 @@ def run(args: argparse.Namespace) -> int:
     check_distinct_outputs(outputs)
     check_plot(args.plot)
     scenario = with_overrides(load_scenario(args.scenario), duration=args.duration, seed=args.seed)
-    check_not_inputs(outputs, [scenario.source])
+    check_not_inputs(outputs, [scenario.source, *controller_files([args.controller])])
+    controller_class(args.controller)  # a controller or IK that does not exist stops here, before any output
+    check_ik(args.ik)  # is opened (the recording's file would be emptied)
     video = video_recorder(args, scenario.duration)  # extension, size, packages and OpenGL checked
     rerun_recorder = make_cli_recorder(args)  # every viewer checked, before the run
     recorder = rerun_recorder
@@ -76,7 +81,6 @@ def run(args: argparse.Namespace) -> int:
         recorder = video if recorder is None else Recorders(recorder, video)
     bar = None if args.quiet else ProgressLine(
         lambda t, total: f"{bar_of(t / total if total > 0 else 1.0)} {t:6.1f} / {total:.1f} s")
-    sigterm_as_interrupt()
     runner = Runner(scenario, controller=args.controller, ik=args.ik, recorder=recorder, progress=bar)
     try:
         result = runner.run()

@@ -9,8 +9,8 @@ import sys
 import time
 from collections.abc import Sequence
 
-from mmsim.cli.common import (check_distinct_outputs, check_not_inputs, check_output, pin_outputs, say_failed_outputs,
-                              say_why, sigterm_as_interrupt, write_outputs)
+from mmsim.cli.common import (check_distinct_outputs, check_not_inputs, check_output, controller_files, pin_outputs,
+                              say_failed_outputs, say_why, sigterm_as_interrupt, write_outputs)
 from mmsim.output.verdict import STATUSES, Verdict
 from mmsim.terminal import ProgressLine
 
@@ -66,6 +66,7 @@ def sweep(args: argparse.Namespace) -> int:
     from mmsim.scenario.types import Sweep
     from mmsim.sweep import SweepInterrupted, aggregate, draw_trials, run_trials
 
+    sigterm_as_interrupt()  # from the start: a SIGTERM during the set-up is an interrupt too
     pin_outputs(args, ("out", "plot", "junit"))
     outputs = [("--out", args.out), ("--plot", args.plot), ("--junit", args.junit)]
     for flag, path in outputs:
@@ -76,13 +77,12 @@ def sweep(args: argparse.Namespace) -> int:
 
         check_plotting(args.plot)
     scenario = with_overrides(load_scenario(args.scenario), duration=args.duration)
-    check_not_inputs(outputs, [scenario.source])
+    check_not_inputs(outputs, [scenario.source, *controller_files([args.controller])])
     if scenario.sweep == Sweep():
         sys.stderr.write(f"mmsim: note: {args.scenario} declares no [sweep] ranges; the trials differ only "
                          "in their noise seed\n")
     trials = draw_trials(scenario, args.trials, args.seed)
     bar = ProgressLine(lambda done, total: f"sweep: {done:.0f} / {total:.0f} trials")
-    sigterm_as_interrupt()
     started, wall0 = time.time(), time.perf_counter()
     interrupted = None  # the indices of the trials not finished, when the sweep was interrupted
     try:

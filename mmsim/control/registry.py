@@ -75,6 +75,8 @@ def _import(module_name: str, spec: str):
         if key in sys.modules:
             return sys.modules[key]
         loader_spec = importlib.util.spec_from_file_location(key, path)
+        if loader_spec is None or loader_spec.loader is None:  # not a Python source file (no loader for it)
+            raise UsageError(f"controller {spec}: {module_name} is not a Python file (MODULE.py:CLASS)")
         module = importlib.util.module_from_spec(loader_spec)
         sys.modules[key] = module
         try:

@@ -19,12 +19,14 @@ from typing import IO
 def output_target(path: str | os.PathLike) -> tuple[str, bool]:
     """(the file an output to `path` writes: a symlink's target, followed; True when that exists and is not a
     regular file, so it is written through rather than replaced)."""
-    real = os.path.realpath(os.fspath(path))
+    path = os.fspath(path)
     try:
-        mode = os.stat(real).st_mode
+        through = not stat.S_ISREG(os.stat(path).st_mode)  # (os.stat follows the links itself)
     except OSError:
-        return real, False
-    return real, not stat.S_ISREG(mode)
+        through = False
+    if through:  # kept as given: /dev/stdout on a pipe resolves to /proc/self/fd/pipe:[N], which cannot be opened
+        return path, True
+    return os.path.realpath(path), False
 
 
 def _create_beside(path: str) -> tuple[int, str]:
