@@ -19,7 +19,7 @@ import numpy as np
 
 from mmsim.errors import MmsimError, UsageError
 from mmsim.output.verdict import Verdict, worst
-from mmsim.parallel import Progress, run_parallel
+from mmsim.parallel import Interrupted, Progress, run_parallel
 from mmsim.scenario.types import Scenario
 
 SERIES_DT_S = 0.1  # [s] the bin of a row's series
@@ -57,6 +57,44 @@ def _binned(a: np.ndarray, n: int, fn) -> list[float]:
     return np.round(fn.reduceat(a.astype(np.float64), edges), SERIES_DECIMALS).tolist()
 
 
+def _cell(sc: Scenario, spec: str, label: str, ik: str) -> dict:
+    """What a row says of its run, whatever became of it."""
+    return {"scenario": sc.name, "source": sc.source, "controller": label, "spec": spec, "ik": ik,
+            "tool_task": sc.tool is not None}
+
+
+def _not_run(row: dict, verdict: Verdict, wall: float) -> dict:
+    """The row of a run that gave no summary: the keys of a run's row, null where a value does not exist."""
+    return {**row, "verdict": verdict.as_dict(), "violations": 0, "min_margin_m": None, "worst_excursion_m": None,
+            "max_path_error_m": None, "rms_path_error_m": None, "completed": False, "completed_at_s": None,
+            "progress_fraction": 0.0, "max_rho_A_m": None, "sim_time_s": 0.0, "physics_steps": 0,
+            "P_min_m": None, "P_max_m": None, "wall_time_s": wall, "ik_max_difference_rad_s": None,
+            "max_orientation_error_deg": None, "rms_orientation_error_deg": None, "max_tool_path_error_m": None,
+            "series": {"dt_s": SERIES_DT_S, "P_lo_m": [], "P_hi_m": [], "path_error_m": []}}
+
+
+def lost_cell(scenarios: Sequence[Scenario], task: tuple, reason: str) -> dict:
+    """The row of a run whose worker process died (`mmsim.parallel`): a fault, with how it died."""
+    index, spec, label, ik, _ = task
+    return _not_run(_cell(scenarios[index], spec, label, ik), Verdict("fault", reason, None), 0.0)
+
+
+def _unfinished(scenarios: Sequence[Scenario], task: tuple) -> dict:
+    """The row of a run an interrupt left unfinished (or not started): interrupted, not run."""
+    index, spec, label, ik, _ = task
+    why = "not run: the comparison was interrupted (Ctrl-C or SIGTERM) before this run finished"
+    return _not_run(_cell(scenarios[index], spec, label, ik), Verdict("interrupted", why, None), 0.0)
+
+
+class CompareInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM during a comparison; `rows` are every run's, as `compare` gives them, those that
+    had not finished `interrupted` (not run)."""
+
+    def __init__(self, rows: list[dict]):
+        super().__init__()
+        self.rows = rows
+
+
 def run_cell(scenarios: Sequence[Scenario], index: int, spec: str, label: str, ik: str,
              duration: float | None) -> dict:
     """Run scenarios[index] under one controller and return its row (duration [s]: None for the scenario's)."""
@@ -64,20 +102,13 @@ def run_cell(scenarios: Sequence[Scenario], index: int, spec: str, label: str, i
 
     sc = scenarios[index]
     wall0 = time.perf_counter()
-    row = {"scenario": sc.name, "source": sc.source, "controller": label, "spec": spec, "ik": ik,
-           "tool_task": sc.tool is not None}
+    row = _cell(sc, spec, label, ik)
     try:
         result = Runner(sc, controller=spec, ik=ik).run(duration)
     except UsageError:
         raise
     except MmsimError as err:  # the run could not start (the controller refused the scenario, ...)
-        return {**row, "verdict": Verdict("fault", f"{type(err).__name__}: {err}", 0.0).as_dict(),
-                "violations": 0, "min_margin_m": None, "worst_excursion_m": None, "max_path_error_m": None,
-                "rms_path_error_m": None, "completed": False, "completed_at_s": None, "progress_fraction": 0.0,
-                "max_rho_A_m": None, "sim_time_s": 0.0, "physics_steps": 0,
-                "max_orientation_error_deg": None, "rms_orientation_error_deg": None, "max_tool_path_error_m": None,
-                "wall_time_s": time.perf_counter() - wall0, "series": {"dt_s": SERIES_DT_S, "P_lo_m": [],
-                                                                        "P_hi_m": [], "path_error_m": []}}
+        return _not_run(row, Verdict("fault", f"{type(err).__name__}: {err}", 0.0), time.perf_counter() - wall0)
     s = result.summary()
     if s["interrupted"]:  # Ctrl-C in this process: stop the comparison, not only this run
         raise KeyboardInterrupt
@@ -109,7 +140,8 @@ def compare(scenarios: Sequence[Scenario], controllers: Sequence[str], *, ik: st
 
     controllers: names or MODULE:CLASS references (UsageError for one that does not exist, or is named
     twice); ik: as for `mmsim run` (`both` controls with the analytic inverse and reports mink's difference);
-    workers, ray_address, progress: as for `mmsim.parallel.run_parallel`.
+    workers, ray_address, progress: as for `mmsim.parallel.run_parallel`. A run whose worker process died is a
+    `fault` row (`lost_cell`); Ctrl-C or SIGTERM raises `CompareInterrupted` with the rows.
     """
     from mmsim.control.registry import check_ik
 
@@ -120,8 +152,12 @@ def compare(scenarios: Sequence[Scenario], controllers: Sequence[str], *, ik: st
     tasks = [(i, spec, label, ik, duration) for i in range(len(scenarios)) for spec, label in zip(specs, labels)]
     # The longest runs first, so that no worker is left with one at the end.
     order = sorted(range(len(tasks)), key=lambda k: -(duration or scenarios[tasks[k][0]].duration))
-    rows = run_parallel(run_cell, scenarios, [tasks[k] for k in order], workers=workers, ray_address=ray_address,
-                        progress=progress, what="run")
+    try:
+        rows = run_parallel(run_cell, scenarios, [tasks[k] for k in order], workers=workers,
+                            ray_address=ray_address, progress=progress, what="run", lost=lost_cell)
+    except Interrupted as stop:
+        by_task = dict(zip(order, stop.results))
+        raise CompareInterrupted([by_task[k] or _unfinished(scenarios, tasks[k]) for k in range(len(tasks))]) from None
     by_task = dict(zip(order, rows))
     return [by_task[k] for k in range(len(tasks))]
 

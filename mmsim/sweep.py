@@ -38,12 +38,7 @@ def run_trial(scenario: Scenario, trial: Trial, controller: str = "guarded", ik:
     from mmsim.scenario.loader import check_values
 
     sc = apply_trial(scenario, trial)
-    row = {"index": trial.index, "seed": trial.seed,
-           "base_dx_m": trial.base_offset[0], "base_dy_m": trial.base_offset[1],
-           "base_dyaw_deg": math.degrees(trial.base_offset[2]),
-           "window_shift_s": list(trial.window_shift), "window_scale": list(trial.window_scale),
-           "magnitude_scale": list(trial.magnitude_scale), "parameters": trial.values,
-           "windows_s": [[w.start, _num(w.end)] for w in sc.disturbances + sc.obstacles]}
+    row = _trial_row(sc, trial)
     wall0 = time.perf_counter()
     try:
         check_values(sc)  # what the loader checks of a file; the Runner checks the rest against the robot
@@ -68,6 +63,23 @@ def run_trial(scenario: Scenario, trial: Trial, controller: str = "guarded", ik:
             "controller_error": summary["controller_error"]}
 
 
+def _trial_row(sc: Scenario, trial: Trial) -> dict:
+    """What a row says of its trial, whatever became of it (sc: the scenario the trial runs)."""
+    return {"index": trial.index, "seed": trial.seed,
+            "base_dx_m": trial.base_offset[0], "base_dy_m": trial.base_offset[1],
+            "base_dyaw_deg": math.degrees(trial.base_offset[2]),
+            "window_shift_s": list(trial.window_shift), "window_scale": list(trial.window_scale),
+            "magnitude_scale": list(trial.magnitude_scale), "parameters": trial.values,
+            "windows_s": [[w.start, _num(w.end)] for w in sc.disturbances + sc.obstacles]}
+
+
+def lost_trial(scenario: Scenario, task: tuple, reason: str) -> dict:
+    """The row of a trial whose worker process died (`mmsim.parallel`): a fault, with how it died."""
+    trial = task[0]
+    return _not_run(_trial_row(apply_trial(scenario, trial), trial), Verdict("fault", reason, None),
+                    time.perf_counter())
+
+
 def _not_run(row: dict, verdict: Verdict, wall0: float) -> dict:
     return {**row, "verdict": verdict.as_dict(), "violations": 0, "min_margin_m": None, "completed": False,
             "progress_fraction": 0.0, "max_rho_A_m": None, "max_rho_B_m": None, "max_path_error_m": None,
@@ -88,7 +100,8 @@ def run_trials(scenario: Scenario, trials: Sequence[Trial], *, controller: str =
     controller: a name or MODULE:CLASS (a file path is made absolute, so workers find it); workers:
     processes (default os.cpu_count(); 1 runs in this process). ray_address: None for local processes;
     "" for a local Ray runtime; otherwise the address of a Ray cluster (`mmsim.parallel`). progress(done,
-    total) is called as trials finish. Raises UsageError for a controller or IK that does not exist.
+    total) is called as trials finish; a trial whose worker process died is a `fault` row (`lost_trial`).
+    Raises UsageError for a controller or IK that does not exist.
     """
     from mmsim.control.registry import check_ik, controller_class, portable_spec
 
@@ -98,7 +111,7 @@ def run_trials(scenario: Scenario, trials: Sequence[Trial], *, controller: str =
     tasks = [(trial, controller, ik, duration) for trial in trials]
     try:
         rows = run_parallel(run_trial, scenario, tasks, workers=workers, ray_address=ray_address,
-                            progress=progress, what="trial")
+                            progress=progress, what="trial", lost=lost_trial)
     except Interrupted as stop:
         raise SweepInterrupted(sorted((r for r in stop.results if r is not None), key=lambda r: r["index"])) from None
     return sorted(rows, key=lambda r: r["index"])

@@ -273,3 +273,36 @@ def test_a_sigterm_while_the_run_is_set_up_is_an_interrupt(tmp_path, monkeypatch
     finally:
         signal.signal(signal.SIGTERM, old)
     assert "interrupted" in capsys.readouterr().err
+
+
+def test_an_mp4_onto_a_pipe_is_bad_input_before_the_run(tmp_path, monkeypatch, capsys):
+    """An MP4 is written with seeks back into the file: onto a named pipe it was two tracebacks after the run and
+    no summary; now exit 2 before it (a GIF may go to a pipe)."""
+    import threading
+
+    _scenario(tmp_path)
+    fifo = tmp_path / "v.mp4"
+    os.mkfifo(fifo)
+    reader = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)  # someone reads it (without, a writer would wait forever)
+    done = threading.Event()
+
+    def drain() -> None:
+        while not done.is_set():
+            try:
+                os.read(reader, 1 << 16)
+            except BlockingIOError:
+                done.wait(0.01)
+
+    thread = threading.Thread(target=drain, daemon=True)
+    thread.start()
+    monkeypatch.chdir(tmp_path)
+    try:
+        code = main(["run", "in.toml", "--quiet", "--duration", "0.3", "--video", "v.mp4", "--summary", "s.json"])
+    finally:
+        done.set()
+        thread.join()
+        os.close(reader)
+    assert code == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "needs a regular file" in err, err
+    assert not (tmp_path / "s.json").exists()

@@ -5,7 +5,9 @@ Everything is checked before anything runs (exit 2, one line): the scenarios (ea
 against the robot), the controllers, the IK, the outputs' extensions and folders (none a scenario file),
 matplotlib for `--plot`. An output that cannot be written after the runs is one line, the others written, exit
 status 4 unless the verdict's is already non-zero.
-The exit status is the worst verdict's, as for `mmsim check`: 0 when every run held and completed.
+The exit status is the worst verdict's, as for `mmsim check`: 0 when every run held and completed. Ctrl-C or
+SIGTERM stops the runs: the outputs are written with the finished ones, the others `interrupted` (not run),
+exit status 130.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import time
 
 from mmsim.cli.common import (check_distinct_outputs, check_not_inputs, check_output, pin_outputs, positive_float,
                               positive_int, say_failed_outputs, say_why, sigterm_as_interrupt, write_outputs)
+from mmsim.output.verdict import Verdict
 from mmsim.terminal import ProgressLine
 
 DEFAULT_CONTROLLERS = "printed,paper,guarded"
@@ -58,7 +61,7 @@ def _controllers(text: str) -> list[str]:
 
 def compare(args: argparse.Namespace) -> int:
     from mmsim.cli.check_command import _shown
-    from mmsim.compare import check_controllers, compare as run_compare, verdict_of
+    from mmsim.compare import CompareInterrupted, check_controllers, compare as run_compare, verdict_of
     from mmsim.control.registry import check_ik
     from mmsim.errors import UsageError
     from mmsim.output.compare_table import markdown, table_format
@@ -101,20 +104,30 @@ def compare(args: argparse.Namespace) -> int:
     bar = ProgressLine(lambda done, total: f"compare: {done:.0f} / {total:.0f} runs")
     sigterm_as_interrupt()
     wall0 = time.perf_counter()
+    interrupted = False
     try:
         rows = run_compare(scenarios, controllers, ik=args.ik, workers=args.workers, progress=bar)
+    except CompareInterrupted as stop:
+        rows, interrupted = stop.rows, True
     finally:
         bar.close()
     wall = time.perf_counter() - wall0
     verdict = verdict_of(rows)
+    unfinished = sum(1 for r in rows if r["verdict"]["status"] == "interrupted")
+    if interrupted:
+        verdict = Verdict("interrupted", f"the comparison was interrupted (Ctrl-C or SIGTERM) after {n - unfinished} "
+                          f"of {n} runs; the finished ones are kept, {unfinished} did not run to the end", None)
     print(markdown(rows), end="")
     failed = [r for r in rows if r["verdict"]["status"] != "ok"]
     print(f"compare: {len(scenarios)} scenarios x {len(controllers)} controllers [ik {args.ik}]: "
           f"{n - len(failed)} of {n} runs held and completed; {wall:.1f} s wall")
     payload = {"scenarios": names, "controllers": controllers, "ik": args.ik, "duration_s": args.duration,
-               "wall_time_s": wall, "exit_status": verdict.exit_status, "verdict": verdict.as_dict(), "runs": rows}
+               "wall_time_s": wall, "exit_status": verdict.exit_status, "verdict": verdict.as_dict(),
+               "interrupted": interrupted, "runs": rows}
     status = say_failed_outputs(_write_outputs(args, payload, fmt), verdict.exit_status)
-    if failed:
+    if interrupted:
+        say_why(verdict)
+    elif failed:
         first = next(r for r in rows if r["verdict"]["status"] == verdict.status)
         say_why(verdict, who=f"{len(failed)} of {n} runs failed; worst: {first['scenario']} under "
                 f"{first['controller']}: ")

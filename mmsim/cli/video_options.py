@@ -9,6 +9,7 @@ import sys
 from mmsim import DISTRIBUTION
 from mmsim.cli.common import check_output, positive_float, positive_int
 from mmsim.errors import UsageError
+from mmsim.output.files import output_target
 
 # MUJOCO_GL values `import mujoco` accepts on Linux: the backends, and the words that switch GL on or off.
 MUJOCO_GL_BACKENDS = ("egl", "osmesa", "glfw", "glx")
@@ -58,6 +59,16 @@ def check_mujoco_gl(rendering: bool, warn) -> None:
          "renders nothing, so it is ignored")
 
 
+def _unseekable(path: str) -> bool:
+    """An existing pipe or socket: an MP4 is written with seeks back into the file (/dev/null takes them)."""
+    import stat
+
+    if not output_target(path)[1]:
+        return False
+    mode = os.stat(path).st_mode
+    return stat.S_ISFIFO(mode) or stat.S_ISSOCK(mode)
+
+
 def video_recorder(args: argparse.Namespace, duration_s: float):
     """The VideoRecorder that args ask for, or None; UsageError (exit 2) for anything that would fail, before
     the run (of duration_s simulated seconds at most): a bad file name or folder, a size or rate the format
@@ -68,6 +79,9 @@ def video_recorder(args: argparse.Namespace, duration_s: float):
             raise UsageError(f"{', '.join(given)} {'needs' if len(given) == 1 else 'need'} --video OUT.mp4|OUT.gif")
         return None
     check_output(args.video, "--video")
+    if args.video.lower().endswith(".mp4") and _unseekable(args.video):
+        raise UsageError(f"--video {args.video}: an MP4 is written with seeks back into the file, so it needs a "
+                         "regular file (a GIF can go to a pipe)")
     from mmsim.errors import MmsimError
     from mmsim.output.video import VideoRecorder, VideoSettings, check_video
 

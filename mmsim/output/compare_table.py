@@ -8,6 +8,7 @@ task, if any: the angle of R_desired^T R_actual of the simulated tool frame (`ma
     ok: margin 99 mm, done at 42.3 s        the workspace held at every physics step; the path's end reached
     **violated**: 6548 steps, 37 mm out     physics steps outside [P_min, P_max], and the worst excursion
     **incomplete**: margin 12 mm, 57 %      any other status: the smallest margin and the share of the path
+    **interrupted**: not run                Ctrl-C or SIGTERM came before the run finished
 
 and of the second `max 18.2 / RMS 6.1 mm`: the 3-D distance of the actual wrist to the desired path. CSV
 is one line per run with every number in SI units (with `--ik both`, mink's largest difference from the
@@ -53,6 +54,8 @@ def workspace_cell(row: dict) -> str:
         return f"ok: margin {_mm(row['min_margin_m'])}, done at {row['completed_at_s']:.1f} s"
     if status == "violated":
         return f"**violated**: {row['violations']} steps, {_mm(row['worst_excursion_m'])} out"
+    if status == "interrupted":
+        return "**interrupted**: not run"
     return f"**{status}**: margin {_mm(row['min_margin_m'])}, {100 * row['progress_fraction']:.0f} %"
 
 

@@ -90,4 +90,7 @@ PLANTS = [
     Plant("an output's symlink loop replaced by a file", "mmsim/cli/common.py",
           "            if err.errno == errno.ELOOP:", "            if False:",
           ("tests/test_output_edges.py::test_a_symlink_that_loops_or_leads_nowhere_and_a_name_too_long_are_bad_input_before_the_run",)),
+    Plant("an MP4 onto a pipe let through to the encoder", "mmsim/cli/video_options.py",
+          '    if args.video.lower().endswith(".mp4") and _unseekable(args.video):', '    if False:',
+          ("tests/test_output_edges.py::test_an_mp4_onto_a_pipe_is_bad_input_before_the_run",)),
 ]

@@ -104,4 +104,13 @@ PLANTS = [
     Plant("the sweep picture's ticks with an offset", "mmsim/output/sweep_plot.py",
           "                    formatter.set_useOffset(False)", "                    pass",
           (f"{PLOT}::test_every_drawn_value_is_on_its_axis_and_a_sweep_that_ran_nothing_says_n_a",)),
+    Plant("a worker process's death taken for its task's result", "mmsim/parallel.py",
+          "        broken = not future.cancelled() and isinstance(future.exception(), BrokenProcessPool)",
+          "        broken = False",
+          ("tests/test_worker_deaths.py::test_a_task_whose_worker_process_is_killed_gets_lost_and_every_other_runs_once",
+           "tests/test_worker_deaths.py::test_sweep_keeps_every_trial_when_a_worker_process_is_killed")),
+    Plant("an interrupted comparison writes nothing", "mmsim/cli/compare_command.py",
+          "    except CompareInterrupted as stop:\n        rows, interrupted = stop.rows, True",
+          "    except CompareInterrupted as stop:\n        raise KeyboardInterrupt from stop",
+          ("tests/test_worker_deaths.py::test_an_interrupted_compare_writes_its_outputs_with_the_finished_runs",)),
 ]
