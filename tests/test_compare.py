@@ -113,6 +113,17 @@ def test_a_cell_gives_the_verdict_and_its_numbers():
     assert ORIENTATION_TITLE not in markdown(rows)  # no tool task: no orientation table
 
 
+def test_a_bar_in_a_name_ends_no_cell():
+    """A scenario's or a controller's name with `|` is escaped (it split the row: a column's verdict moved)."""
+    import re
+
+    rows = [_row("ok", scenario="bench | left", controller=c, completed_at_s=1.0) for c in ("ct|l.py:Base", "x")]
+    for line in markdown(rows).splitlines():
+        if line.startswith("|"):
+            assert len(re.findall(r"(?<!\\)\|", line)) == 4, line  # three cells: scenario and two controllers
+    assert "| bench \\| left | ok: " in markdown(rows)
+
+
 def test_a_tool_task_adds_the_orientation_table_of_its_scenarios_only():
     rows = [_row("ok", scenario=s, controller=c, completed_at_s=1.0, tool_task=s == "wipe",
                  max_orientation_error_deg=0.0574 if s == "wipe" else None,

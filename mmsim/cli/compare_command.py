@@ -119,7 +119,7 @@ def compare(args: argparse.Namespace) -> int:
                           f"of {n} runs; the finished ones are kept, {unfinished} did not run to the end", None)
     print(markdown(rows), end="")
     failed = [r for r in rows if r["verdict"]["status"] != "ok"]
-    print(f"compare: {len(scenarios)} scenarios x {len(controllers)} controllers [ik {args.ik}]: "
+    print(f"compare: {_count(len(scenarios), 'scenario')} x {_count(len(controllers), 'controller')} [ik {args.ik}]: "
           f"{n - len(failed)} of {n} runs held and completed; {wall:.1f} s wall")
     payload = {"scenarios": names, "controllers": controllers, "ik": args.ik, "duration_s": args.duration,
                "wall_time_s": wall, "exit_status": verdict.exit_status, "verdict": verdict.as_dict(),
@@ -151,3 +151,7 @@ def _write_outputs(args: argparse.Namespace, payload: dict, fmt: str | None) -> 
 
         writes.append((f"the plot {args.plot}", plot))
     return write_outputs(writes)
+
+
+def _count(n: int, word: str) -> str:
+    return f"{n} {word}{'s' * (n != 1)}"

@@ -77,10 +77,16 @@ def _grid(rows: list[dict], cell) -> list[str]:
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     controllers = list(dict.fromkeys(r["controller"] for r in rows))
     at = {(r["scenario"], r["controller"]): r for r in rows}
-    lines = ["| scenario | " + " | ".join(controllers) + " |", "|---|" + "---|" * len(controllers)]
+    lines = ["| scenario | " + " | ".join(map(_escaped, controllers)) + " |", "|---|" + "---|" * len(controllers)]
     for sc in scenarios:
-        lines.append(f"| {sc} | " + " | ".join(cell(at[sc, c]) if (sc, c) in at else "" for c in controllers) + " |")
+        cells = (_escaped(cell(at[sc, c])) if (sc, c) in at else "" for c in controllers)
+        lines.append(f"| {_escaped(sc)} | " + " | ".join(cells) + " |")
     return lines
+
+
+def _escaped(text: str) -> str:
+    """A table cell's text: a `|` in it (a scenario's name, a reason) written `\\|`, so it ends no cell."""
+    return text.replace("|", "\\|")
 
 
 def markdown(rows: list[dict]) -> str:

@@ -76,4 +76,7 @@ PLANTS = [
     Plant("a controller compared with itself under two names", "mmsim/compare.py",
           "        if cls in seen:  # by the class", "        if spec in seen.values():  # by the class",
           ("tests/test_compare.py::test_bad_input_is_exit_2_with_one_line_before_anything_runs",)),
+    Plant("a bar in a compare table's name left unescaped", "mmsim/output/compare_table.py",
+          '    return text.replace("|", "\\\\|")', "    return text",
+          ("tests/test_compare.py::test_a_bar_in_a_name_ends_no_cell",)),
 ]
