@@ -29,7 +29,7 @@ HUGE = 1e300
 FIELDS = [
     ("", "duration", 1e-300, 1e8, True),
     ("", "completion_tolerance", 1e-300, 3.99, True),  # shorter than the path (4 m): longer, it is done at t = 0
-    ("", "on_path_tolerance", 1e-300, 3.99, True),
+    ("", "on_path_tolerance", 1e-300, HUGE, False),
     ("", "stall_timeout", 1e-300, 1e8, True),
     ("rates", "sim_dt", 1e-5, 0.005, True),
     ("rates", "log_dt", 0.01, 1e8, True),

@@ -329,8 +329,6 @@ REJECTIONS = {
                                                "must be printable text"),
     "completion_tolerance_longer_than_the_path": ({"top": 'name = "case"\nduration = 20.0\ncompletion_tolerance = 6\n'},
                                                   "completion_tolerance", "shorter than the path (2 m)"),
-    "on_path_tolerance_longer_than_the_path": ({"top": 'name = "case"\nduration = 20.0\non_path_tolerance = 2\n'},
-                                               "on_path_tolerance", "shorter than the path (2 m)"),
 }
 
 

@@ -318,11 +318,11 @@ def _name(t: Table, default: str) -> str:
 
 
 def _tolerance(top: Table, key: str, default: float, path: Path) -> float:
-    """A tolerance of progress along the path [m]: > 0 and shorter than the path (one as long would count
-    the path as passed, or done, wherever the wrist is)."""
+    """The completion tolerance [m]: > 0, and, when the file gives it, shorter than the path (one as long
+    would count the path as done wherever the wrist is; the default is kept for paths shorter than it)."""
     value = top.num(key, default, gt=0.0)
     length = _length(path)
-    if not value < length:
+    if key in top.data and not value < length:
         top.fail(key, f"must be shorter than the path ({length:.4g} m), got {value} m")
     return value
 
@@ -351,7 +351,7 @@ def parse_scenario(text: str, source: str) -> Scenario:
         disturbances=tuple(_disturbance(t) for t in top.array("disturbances")),
         obstacles=_obstacles(top.array("obstacles")),
         completion_tolerance=_tolerance(top, "completion_tolerance", d["completion_tolerance"], path),
-        on_path_tolerance=_tolerance(top, "on_path_tolerance", d["on_path_tolerance"], path),
+        on_path_tolerance=top.num("on_path_tolerance", d["on_path_tolerance"], gt=0.0),
         stall_timeout=top.num("stall_timeout", d["stall_timeout"], gt=0.0, le=MAX_DURATION_S),
         sweep=_sweep(top.sub("sweep", None), rates, tool is not None), tool=tool,
         check=parse_check(top.sub("check", None), duration, MAX_DURATION_S))
