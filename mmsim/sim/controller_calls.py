@@ -84,19 +84,6 @@ def describe(out: object, fields: tuple[str, ...]) -> str | None:
         return f"returned an answer that could not be read ({type(err).__name__} while reading it)"
 
 
-def describe_numbers(out: Tick, fields: tuple[str, ...]) -> str | None:
-    """For a well-shaped answer whose command is not all floats: the first command value that is not a
-    real number (a complex, an array of more than one number, ...), or None."""
-    try:
-        cmd = out.command
-        for name, value in zip(COMMAND_FIELDS, (cmd.v_B, cmd.omega_B, *cmd.q_dot)):
-            if not _is_number(value):
-                return f"returned a command whose {name} is {_what(value)}, not a number"
-    except Exception as err:
-        return f"returned a command that could not be read ({type(err).__name__} while reading it)"
-    return None
-
-
 def malformed(out: object, n_fields: int, fields: tuple[str, ...]) -> str | None:
     """What is wrong with a controller's answer, or None for a Tick(Command(v_B, omega_B, q_dot[6]),
     telemetry[n_fields])."""

@@ -37,8 +37,7 @@ from mmsim.output.result import Result
 from mmsim.paths.tracking import PathSamples, ProgressTracker, distance_to_path
 from mmsim.scenario.types import Scenario
 from mmsim.sim.assembly import RunParts, assemble
-from mmsim.sim.controller_calls import (ControllerFailure, describe, describe_numbers, failure_of, not_finite,
-                                        telemetry_fields_problem)
+from mmsim.sim.controller_calls import ControllerFailure, describe, failure_of, not_finite, telemetry_fields_problem
 from mmsim.sim.ending import PACE_WINDOW_S, Ending, Fault, StallState, stall_reason, verdict_of
 from mmsim.sim.records import STEP_BLOCK, StepStats, TickRows
 
@@ -232,7 +231,7 @@ class Runner:
                 and type(v4) is float and type(v5) is float and type(v6) is float and type(v7) is float):  # case
             floats = values
         else:
-            problem = describe(out, fields) if not well_formed else describe_numbers(out, fields)
+            problem = describe(out, fields)  # (a well-shaped answer: its first value that is not a number)
             if problem is None:  # numbers of other types (ints, numpy scalars): as floats
                 floats = tuple(float(v) for v in values)
             else:
